@@ -24,7 +24,7 @@ from vehicle_model.frames import (
     SensorFrame,
 )
 from vehicle_model.integrate import Trajectory, integrate, rk4_step
-from vehicle_model.manoeuvres import SpeedStep, SteadyTurn, speed_step, steady_turn
+from vehicle_model.manoeuvres import SpeedStep, SteadyStateError, SteadyTurn, speed_step, steady_turn, turning_radius_m
 from vehicle_model.params import (
     DEFAULT_VEHICLE_FILE,
     ModelCoefficients,
@@ -40,6 +40,7 @@ from vehicle_model.sensors import (
     SensorFault,
 )
 from vehicle_model.state import ActuatorCommand, VehicleState
+from vehicle_model.trim import straight_run_rpm, trim_thrust_n
 from vehicle_model.world import Circle, Obstacle, Polygon, World
 
 __all__ = [
@@ -69,6 +70,7 @@ __all__ = [
     "SensorFault",
     "SensorFrame",
     "SpeedStep",
+    "SteadyStateError",
     "SteadyTurn",
     "Trajectory",
     "VehicleParams",
@@ -82,6 +84,9 @@ __all__ = [
     "speed_step",
     "state_derivative",
     "steady_turn",
+    "straight_run_rpm",
     "thrust_n",
+    "trim_thrust_n",
+    "turning_radius_m",
     "wrap_pi",
 ]

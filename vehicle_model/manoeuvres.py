@@ -20,13 +20,20 @@ import numpy as np
 from scipy.optimize import root
 
 from vehicle_model.dynamics import saturate_command, state_derivative
+from vehicle_model.errors import RasauvError
 from vehicle_model.integrate import integrate
 from vehicle_model.params import ModelCoefficients
+from vehicle_model.trim import straight_run_rpm
 
-__all__ = ["SpeedStep", "SteadyTurn", "speed_step", "steady_turn"]
+__all__ = ["SpeedStep", "SteadyStateError", "SteadyTurn", "speed_step", "steady_turn", "turning_radius_m"]
 
 _DT_S = 0.05
 _SETTLE_S = 200.0
+_STEADY_RESIDUAL = 1e-9  # m/s^2 and rad/s^2: what "steady" means here
+
+
+class SteadyStateError(RasauvError, RuntimeError):
+    """The vehicle settles into no steady motion under this command (it should always; a bad model does not)."""
 
 
 @dataclass(frozen=True)
@@ -68,9 +75,17 @@ def _steady_nu(k: ModelCoefficients, rpm: float, rudder_rad: float) -> np.ndarra
         return state_derivative(s, cmd, k)[3:6]
 
     sol = root(residual, approx[3:6], tol=1e-12)
-    if not sol.success:
-        raise RuntimeError(f"no steady state found at {rpm} rpm, rudder {rudder_rad} rad: {sol.message}")
-    return np.asarray(sol.x)
+    # Judged by the residual, not by sol.success: from a start that the simulation
+    # has already settled, MINPACK's hybrid method reports "not making good
+    # progress" while standing on the root (1e-18 m/s^2).
+    nu = np.asarray(sol.x)
+    worst = float(np.max(np.abs(residual(nu))))
+    if not worst <= _STEADY_RESIDUAL:
+        raise SteadyStateError(
+            f"no steady state found at {rpm:g} rpm, rudder {math.degrees(rudder_rad):g} deg: "
+            f"largest acceleration {worst:.3g} after the root solve ({sol.message})"
+        )
+    return nu
 
 
 def steady_turn(k: ModelCoefficients, rpm: float, rudder_rad: float) -> SteadyTurn:
@@ -104,3 +119,12 @@ def speed_step(k: ModelCoefficients, to_rpm: float, from_rpm: float = 0.0) -> Sp
     t_prev, u_prev = (t[i - 1], u[i - 1]) if i > 0 else (0.0, u0)
     t90 = t_prev + (goal - u_prev) / (u[i] - u_prev) * (t[i] - t_prev)
     return SpeedStep(float(start[0]), float(target[0]), float(u0), float(u_end), float(t90))
+
+
+def turning_radius_m(k: ModelCoefficients, speed_mps: float, rudder_rad: float) -> float:
+    """Radius (m) of the steady turn at ``rudder_rad`` from the straight-run rate of ``speed_mps``.
+
+    Hydrodynamic forces and the rudder's both scale with u^2, so for this
+    model it barely depends on speed (6.0 m at full rudder from 0.5 to 2.4 m/s).
+    """
+    return steady_turn(k, straight_run_rpm(speed_mps, k), rudder_rad).diameter_m / 2.0
