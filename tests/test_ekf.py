@@ -45,7 +45,7 @@ def k() -> ModelCoefficients:
 
 def _ekf(k: ModelCoefficients, clock: Clock | None = None) -> tuple[NavigationEkf, Clock]:
     clock = clock or Clock()
-    ekf = NavigationEkf(k, EkfConfig(*ORIGIN), clock)
+    ekf = NavigationEkf(k, EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]), clock)
     ekf.initialise(0.0, 0.0, 0.0, 0.0, 1.5)
     return ekf, clock
 
@@ -100,7 +100,7 @@ def test_heading_residual_wraps_at_plus_minus_pi(k: ModelCoefficients) -> None:
 def test_gating_rejects_a_50_m_gps_jump_and_counts_it(k: ModelCoefficients) -> None:
     log: list[dict[str, object]] = []
     clock = Clock()
-    ekf = NavigationEkf(k, EkfConfig(*ORIGIN), clock, log=log.append)
+    ekf = NavigationEkf(k, EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]), clock, log=log.append)
     ekf.initialise(0.0, 0.0, 0.0, 0.0, 1.5)
     ekf.process(DepthStateFrame(0.0, DepthState.SURFACED))
     clock.t = 1.0
@@ -184,7 +184,7 @@ def test_non_finite_covariance_drives_failed_and_a_gps_fix_recovers(k: ModelCoef
 
 def test_initialises_from_the_first_gps_fix_and_heading(k: ModelCoefficients) -> None:
     clock = Clock()
-    ekf = NavigationEkf(k, EkfConfig(*ORIGIN), clock)
+    ekf = NavigationEkf(k, EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]), clock)
     assert ekf.health() is Health.UNINITIALISED
     assert not ekf.process(DvlFrame(0.0, 1.0, 0.0))
     ekf.process(AhrsFrame(0.0, 1.2, 0.0))
@@ -207,7 +207,7 @@ def _run(
         VehicleState(u_mps=1.5, rpm=1457.0),
         seed,
     )
-    ekf = NavigationEkf(k_filter, EkfConfig(*ORIGIN), lambda: emu.t_s)
+    ekf = NavigationEkf(k_filter, EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]), lambda: emu.t_s)
     ekf.initialise(0.0, 0.0, 0.0, 0.0, 1.5)
     nees = []
     for i in range(1, int(seconds * 10) + 1):
@@ -271,7 +271,7 @@ def test_bench_ekf_quick_produces_every_key(tmp_path: object) -> None:
 def test_discretised_process_noise_stays_positive_definite_for_stiff_dynamics(k: ModelCoefficients) -> None:
     from autonomy.estimation.process import discretise
 
-    Qc = EkfConfig(*ORIGIN).process_noise()
+    Qc = EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]).process_noise()
     for u in (0.2, 1.5, 2.5):
         x = STATE.copy()
         x[3] = u

@@ -3,6 +3,12 @@
 Every config and data file of the project goes through :func:`load_toml`, so
 every one reports a problem the same way: the file, then one line per bad key
 as ``[section.key] what was expected (got ...)``; unknown keys are errors.
+
+Settings built in code (a controller's or the EKF's tuning) derive from
+:class:`Settings`: the same pydantic validation at construction, frozen,
+unknown fields refused, and a :class:`ConfigError` naming the class and the
+field, so a configuration is validated in one idiom whether it comes from a
+file or from a caller.
 """
 
 from __future__ import annotations
@@ -11,16 +17,16 @@ import tomllib
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from vehicle_model.errors import ConfigError
 
-__all__ = ["format_validation_error", "load_toml"]
+__all__ = ["Settings", "format_validation_error", "load_toml"]
 
 M = TypeVar("M", bound=BaseModel)
 
 
-def format_validation_error(path: Path, what: str, err: ValidationError) -> str:
+def format_validation_error(path: Path | str, what: str, err: ValidationError) -> str:
     lines = [f"{path}: invalid {what}"]
     for e in err.errors():
         key = ".".join(str(part) for part in e["loc"]) or "<top level>"
@@ -47,3 +53,26 @@ def load_toml(path: Path, model: type[M], what: str, extra: dict[str, Any] | Non
         return model.model_validate({**raw, **(extra or {})})
     except ValidationError as exc:
         raise ConfigError(format_validation_error(path, what, exc)) from None
+
+
+class Settings(BaseModel):
+    """Frozen, validated settings; a bad value is a :class:`ConfigError` that names the field.
+
+    ``Settings(**fields)`` validates like a file section does (no infinities
+    or NaN where a number is expected, bounds per field); ``load_toml`` reads
+    the same class from a file.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise ConfigError(format_validation_error(type(self).__name__, "settings", exc)) from None
+
+    # pydantic calls a model's own __init__ when it validates it as part of another model (a
+    # section of a file), which would nest one error message in another; marked as the base
+    # __init__, nested settings are validated by pydantic directly and their errors name the
+    # full key path ([ras_mpc.relax_rho]) in the file's one message.
+    __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]

@@ -96,7 +96,7 @@ def run_trial(seed: int, outlier_probability: float = 0.0, leg_s: float = LEG_S)
         seed=seed,
     )
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
-    cfg = EkfConfig(*ORIGIN)
+    cfg = EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1])
     ekf = NavigationEkf(k, cfg, clock=lambda: emu.t_s)
     ekf.initialise(0.0, 0.0, 0.0, 0.0, 1.5)
     # start with an error drawn from P0, but for the compass bias: its estimate starts at 0 and the

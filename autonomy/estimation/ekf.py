@@ -24,19 +24,19 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import pymap3d
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import NDArray
+from pydantic import Field
 from scipy.stats import chi2
 
-from autonomy.control.types import Estimate
 from autonomy.estimation.measurements import ahrs_H, ahrs_h, dvl_H, dvl_h, position_H, position_h, range_H, range_h
 from autonomy.estimation.process import BIAS, CE, CN, N_STATES, PSI, R, U, V, X, Y, discretise, jacobian, propagate
+from autonomy.records import Estimate
 from vehicle_model import (
     ActuatorFrame,
     AhrsFrame,
@@ -49,6 +49,10 @@ from vehicle_model import (
     SensorFrame,
 )
 from vehicle_model.angles import wrap_pi
+from vehicle_model.tomlconfig import Settings
+
+Positive = Annotated[float, Field(gt=0.0)]
+NonNegative = Annotated[float, Field(ge=0.0)]
 
 __all__ = ["EkfConfig", "Health", "NavigationEkf", "Sensor"]
 
@@ -67,41 +71,41 @@ class Sensor(StrEnum):
     RANGE = "range"
 
 
-@dataclass(frozen=True)
-class EkfConfig:
+class EkfConfig(Settings):
     """Noise figures, gates and timeouts; defaults match the emulated sensors' defaults.
 
     Process noise spectral densities (q_*) are per second; they cover the
     model error of a plant whose coefficients differ from the filter's by
-    10 % (tested).
+    10 % (tested).  ``gate_probability`` is the chi-square quantile of the
+    innovation gate: 1 would admit everything, so it must be below 1.
     """
 
-    origin_lat_deg: float
-    origin_lon_deg: float
-    dvl_std_mps: float = 0.01
-    heading_std_rad: float = math.radians(0.5)
-    yaw_rate_std_radps: float = math.radians(0.2)
-    gps_std_m: float = 2.0
+    origin_lat_deg: Annotated[float, Field(ge=-90.0, le=90.0)]
+    origin_lon_deg: Annotated[float, Field(ge=-180.0, le=180.0)]
+    dvl_std_mps: Positive = 0.01
+    heading_std_rad: Positive = math.radians(0.5)
+    yaw_rate_std_radps: Positive = math.radians(0.2)
+    gps_std_m: Positive = 2.0
     # the AHRS's own figure is 0.25 deg; 0.3 covers the heading error's correlation over a
     # dive, which the linearised filter underestimates (cross-track NEES 1.7 -> 1.3, bench ekf)
-    bias_std_rad: float = math.radians(0.3)
-    bias_time_constant_s: float = 600.0
-    q_position_m2ps: float = 1e-3
-    q_heading_rad2ps: float = 1e-7
-    q_surge_m2ps3: float = 2e-4
-    q_sway_m2ps3: float = 2e-4
-    q_yaw_rate_rad2ps3: float = 2e-5
-    q_current_m2ps3: float = 4e-6
-    gate_probability: float = 1.0 - 1e-7
-    max_step_s: float = 0.1
-    future_tolerance_s: float = 0.5
-    dvl_timeout_s: float = 5.0
-    ahrs_timeout_s: float = 2.0
-    position_std_bound_m: float = 25.0
-    init_position_std_m: float = 2.0
-    init_heading_std_rad: float = math.radians(2.0)
-    init_velocity_std_mps: float = 0.2
-    init_current_std_mps: float = 0.3
+    bias_std_rad: Positive = math.radians(0.3)
+    bias_time_constant_s: Positive = 600.0
+    q_position_m2ps: NonNegative = 1e-3
+    q_heading_rad2ps: NonNegative = 1e-7
+    q_surge_m2ps3: NonNegative = 2e-4
+    q_sway_m2ps3: NonNegative = 2e-4
+    q_yaw_rate_rad2ps3: NonNegative = 2e-5
+    q_current_m2ps3: NonNegative = 4e-6
+    gate_probability: Annotated[float, Field(gt=0.5, lt=1.0)] = 1.0 - 1e-7
+    max_step_s: Positive = 0.1
+    future_tolerance_s: NonNegative = 0.5
+    dvl_timeout_s: Positive = 5.0
+    ahrs_timeout_s: Positive = 2.0
+    position_std_bound_m: Positive = 25.0
+    init_position_std_m: Positive = 2.0
+    init_heading_std_rad: Positive = math.radians(2.0)
+    init_velocity_std_mps: Positive = 0.2
+    init_current_std_mps: Positive = 0.3
 
     def process_noise(self) -> NDArray[np.float64]:
         q = np.zeros(N_STATES)
