@@ -17,7 +17,7 @@ from autonomy.lookup.frames import leg_frame, loiter_frame
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE, TableSpec, load_spec
 from autonomy.lookup.store import MANIFEST, StaleTableError, TableError, open_table_dir
 from autonomy.lookup.tables import LookupTables, ensure_tables
-from vehicle_model import ConfigError, CurrentField, ModelCoefficients, integrate, load_vehicle_params
+from vehicle_model import ConfigError, CurrentField, ModelCoefficients, integrate, load_vehicle_params, straight_run_rpm
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
 
 SMALL = DEFAULT_SPEC_FILE.parent / "remus100-small.toml"
@@ -54,31 +54,35 @@ def k() -> ModelCoefficients:
 def _integrate_sequences(
     tables: LookupTables, x0: np.ndarray, k: ModelCoefficients, current: CurrentField = STILL
 ) -> np.ndarray:
-    """Direct integration of every candidate from x0: end states (8, K)."""
+    """Direct integration of every candidate from x0, with the commands the table gives there: end states (8, K)."""
     h = tables.spec.horizon
+    cloud = tables.body_cloud(x0[3], x0[4], x0[5], x0[7])
     x = np.repeat(x0[:, None], tables.n_candidates, axis=1)
-    for j in range(h.segments):
-        cmd = tables.controls[tables.sequences[:, j]].T
-        x = integrate(x, cmd, h.steps_per_segment, h.dt_s, k, current, t0_s=j * h.delta_s).final
+    for j, cmd in enumerate((cloud.first_command, cloud.last_command)):  # two segments in the small spec
+        x = integrate(x, cmd.T, h.steps_per_segment, h.dt_s, k, current, t0_s=j * h.delta_s).final
     return x
+
+
+def _bin_state(tables: LookupTables, u: float, sideslip: float, r: float, d: float, k: ModelCoefficients) -> np.ndarray:
+    return bin_initial_state(u, sideslip, r, d, k, tables.sideslip_per_yaw_rate_m)
 
 
 # ------------------------------------------------------------------ attainable sets
 
 
 def test_table_read_at_a_pose_equals_integrating_from_that_pose(tables: LookupTables, k: ModelCoefficients) -> None:
-    u, v, r, d = 1.5, 0.1, -0.2, math.radians(13.6)  # a bin point: no interpolation error
-    x0 = bin_initial_state(u, v, r, d, k)
+    u, w, r, d = 1.5, 0.1, -0.2, math.radians(13.6)  # a bin point: no interpolation error
+    x0 = _bin_state(tables, u, w, r, d, k)
     x0[:3] = [120.0, -40.0, 2.5]
     direct = _integrate_sequences(tables, x0, k)
-    c = tables.candidates(120.0, -40.0, 2.5, u, v, r, d)
+    c = tables.candidates(120.0, -40.0, 2.5, u, x0[4], r, d)
     assert not c.clamped
     err = np.abs(c.pose[-1] - direct[:3]).max()
     assert err < 1e-5, f"table and integration differ by {err:.3g}"  # float32 storage
 
 
 def test_current_drifts_every_sample_by_current_times_time(tables: LookupTables, k: ModelCoefficients) -> None:
-    x0 = bin_initial_state(1.5, 0.0, 0.0, 0.0, k)
+    x0 = _bin_state(tables, 1.5, 0.0, 0.0, 0.0, k)
     current = CurrentField(0.2, -0.3)
     direct = _integrate_sequences(tables, x0, k, current)
     c = tables.candidates(0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0, (0.2, -0.3))
@@ -90,10 +94,9 @@ def test_current_drifts_every_sample_by_current_times_time(tables: LookupTables,
 
 
 def test_velocity_between_bins_is_interpolated_close_to_integration(tables: LookupTables, k: ModelCoefficients) -> None:
-    q = (1.3, 0.03, 0.07, 0.1)
-    x0 = bin_initial_state(*q, k)
+    x0 = _bin_state(tables, 1.3, 0.03, 0.07, 0.1, k)
     direct = _integrate_sequences(tables, x0, k)
-    c = tables.candidates(0.0, 0.0, 0.0, *q)
+    c = tables.candidates(0.0, 0.0, 0.0, *x0[3:6], x0[7])
     err = np.hypot(*(c.pose[-1, :2] - direct[:2]))
     assert err.max() < 0.5, f"end-point error {err.max():.3f} m over a {tables.spec.horizon.horizon_s} s horizon"
     assert np.sqrt(np.mean(err**2)) < 0.15
@@ -110,16 +113,29 @@ def test_velocity_outside_the_bins_is_clamped_and_flagged(tables: LookupTables) 
     assert not tables.candidates(0.0, 0.0, 0.0, 1.7, 0.0, 0.0, 0.0).clamped
 
 
-def test_first_command_is_the_first_control_of_each_sequence(tables: LookupTables) -> None:
+def test_first_command_is_the_first_control_of_each_sequence_relative_to_the_holding_rate(
+    tables: LookupTables, k: ModelCoefficients
+) -> None:
     n = len(tables.controls)
-    np.testing.assert_array_equal(tables.first_command[5 * n], tables.controls[5])
-    assert tables.first_command.shape == (tables.n_candidates, 2)
+    cloud = tables.body_cloud(1.5, 0.0, 0.0, 0.0)  # a bin point: the base is that bin's straight-run rate
+    factor, rudder = tables.controls[5]
+    np.testing.assert_allclose(cloud.first_command[5 * n], [factor * straight_run_rpm(1.5, k), rudder])
+    assert cloud.first_command.shape == (tables.n_candidates, 2)
+
+
+def test_every_speed_has_a_candidate_that_holds_it(tables: LookupTables, k: ModelCoefficients) -> None:
+    steady = np.all(tables.controls[tables.sequences] == [1.0, 0.0], axis=(1, 2))  # factor 1, rudder 0, twice
+    hold = int(np.flatnonzero(steady)[0])
+    for u in (1.1, 1.5, 1.9):  # between bins too: the base rate is interpolated with the trajectories
+        cloud = tables.body_cloud(u, 0.0, 0.0, 0.0)
+        assert abs(cloud.first_command[hold, 0] - straight_run_rpm(u, k)) < 0.02 * straight_run_rpm(u, k)
+        assert abs(cloud.velocity[0, hold] - u) < 0.01, f"from {u} m/s it ends at {cloud.velocity[0, hold]:.3f}"
 
 
 def test_control_cost_is_smallest_for_trim_thrust_and_no_rudder(tables: LookupTables) -> None:
-    _, _, cost, _ = tables.body_cloud(1.5, 0.0, 0.0, 0.0)
+    cost = tables.body_cloud(1.5, 0.0, 0.0, 0.0).control_cost
     best = tables.controls[tables.sequences[np.argmin(cost)]]
-    np.testing.assert_allclose(best, [[1500.0, 0.0], [1500.0, 0.0]])
+    np.testing.assert_allclose(best, [[1.0, 0.0], [1.0, 0.0]])  # the holding rate, rudder amidships
 
 
 # ------------------------------------------------------------------ Proposition 2
@@ -140,7 +156,7 @@ def test_a_finer_control_grid_shrinks_the_measured_distance(tmp_path: Path) -> N
     from autonomy.lookup.proposition2 import control_grids, measured_hausdorff
 
     k = load_vehicle_params().coefficients
-    x0 = bin_initial_state(1.5, 0.0, 0.0, 0.0, k)
+    x0 = bin_initial_state(1.5, 0.0, 0.0, 0.0, k, 0.0)
     scale = np.array([1.0, 1.0, 0.1, 0.1, 0.1, 0.02, 100.0, 0.05])
     coarse_fig = measured_hausdorff(
         x0, *control_grids(np.array([1000.0, 2000.0]), np.radians([-13.6, 13.6]), 4, k), 2.0, 0.05, k, scale
@@ -163,8 +179,10 @@ def test_a_finer_control_grid_shrinks_the_measured_distance(tmp_path: Path) -> N
 def test_value_iteration_reports_iterations_and_converges(
     built: tuple[TableSpec, Path, dict[str, Any]],
 ) -> None:
-    for name in ("straight", "loiter"):
-        vi = built[2]["value_iteration"][name]
+    vis = {f"straight at {v} m/s": f for v, f in built[2]["value_iteration"]["straight"].items()}
+    assert len(vis) == len(built[0].value.straight.speeds_mps)  # one value function per reference speed
+    vis["loiter"] = built[2]["value_iteration"]["loiter"]
+    for name, vi in vis.items():
         assert vi["converged"], f"{name}: residual {vi['relative_residual']:.3g}"
         assert vi["iterations"] >= 2
         assert vi["relative_residual"] <= built[0].value.straight.tolerance
@@ -190,9 +208,10 @@ def test_straight_value_is_mirror_symmetric_about_the_leg(tables: LookupTables) 
     z = np.column_stack([rng.uniform(-25, 25, 400), rng.uniform(-25, 25, 400), rng.uniform(-3, 3, 400)])
     mirrored = z * np.array([-1.0, 1.0, -1.0])
     a, b = vt(z), vt(mirrored)
-    # the Kuhn triangulation is not itself mirror-symmetric, so the symmetry is that of the solve
+    # the Kuhn triangulation is not itself mirror-symmetric, so the symmetry is that of the solve; its
+    # interpolation error grows with V's curvature, which the along-track weight of 0.5 (was 0.05) steepens
     worst = np.abs(a - b).max() / np.abs(a).max()
-    assert worst < 0.02, f"mirror asymmetry {100 * worst:.2f} % of max V"
+    assert worst < 0.03, f"mirror asymmetry {100 * worst:.2f} % of max V"
 
 
 def test_value_outside_the_grid_keeps_growing(tables: LookupTables) -> None:

@@ -27,13 +27,12 @@ short beside Delta), the rudder at the bin's actual angle.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vehicle_model import ModelCoefficients, integrate, thrust_n
+from vehicle_model import ModelCoefficients, integrate, steady_turn, straight_run_rpm, thrust_n
 from vehicle_model.state import PSI, RPM, RUDDER, R, U, V, X, Y
 
 __all__ = [
@@ -42,30 +41,35 @@ __all__ = [
     "build_bin",
     "control_cost_rate",
     "first_control_index",
-    "straight_run_rpm",
-    "trim_thrust_n",
+    "sideslip_mps",
+    "steady_turn_sideslip_per_yaw_rate_m",
 ]
 
 
-def trim_thrust_n(speed_mps: float, k: ModelCoefficients) -> float:
-    """Thrust that balances drag on a straight run at ``speed_mps``: -X_u|u| u|u|."""
-    return -k.X_uu * speed_mps * abs(speed_mps)
-
-
-def straight_run_rpm(speed_mps: float, k: ModelCoefficients) -> float:
-    """Propeller rate whose thrust holds ``speed_mps`` on a straight course, clipped."""
-    thrust = max(trim_thrust_n(speed_mps, k), 0.0)
-    rpm = k.rpm_ref * math.sqrt(thrust / k.thrust_ref_n)
-    return min(max(rpm, k.rpm_min), k.rpm_max)
+def sideslip_mps(v_mps: float, r_radps: float, sideslip_per_yaw_rate_m: float) -> float:
+    """The sheared sway bin coordinate: v beyond the steady turn's, v + a r (m/s)."""
+    return v_mps + sideslip_per_yaw_rate_m * r_radps
 
 
 def bin_initial_state(
-    u_mps: float, v_mps: float, r_radps: float, rudder_rad: float, k: ModelCoefficients
+    u_mps: float,
+    sideslip_mps: float,
+    r_radps: float,
+    rudder_rad: float,
+    k: ModelCoefficients,
+    sideslip_per_yaw_rate_m: float,
 ) -> NDArray[np.float64]:
+    """The full state (8,) a bin's trajectories start from: v = sideslip - a r, propeller at the straight-run rate."""
     x0 = np.zeros(8)
-    x0[U], x0[V], x0[R] = u_mps, v_mps, r_radps
+    x0[U], x0[V], x0[R] = u_mps, sideslip_mps - sideslip_per_yaw_rate_m * r_radps, r_radps
     x0[RPM], x0[RUDDER] = straight_run_rpm(u_mps, k), rudder_rad
     return x0
+
+
+def steady_turn_sideslip_per_yaw_rate_m(k: ModelCoefficients, speed_mps: float) -> float:
+    """a = -v / r of the steady full-rudder turn at the straight-run rate of ``speed_mps`` (m)."""
+    turn = steady_turn(k, straight_run_rpm(speed_mps, k), k.rudder_max_rad)
+    return -turn.v_mps / turn.r_radps
 
 
 def first_control_index(n_controls: int, segments: int) -> NDArray[np.intp]:
@@ -75,9 +79,15 @@ def first_control_index(n_controls: int, segments: int) -> NDArray[np.intp]:
 
 
 def control_cost_rate(
-    states: NDArray[np.float64], k: ModelCoefficients, tau_trim_n: float, r_weights: tuple[float, float]
+    states: NDArray[np.float64],
+    k: ModelCoefficients,
+    tau_trim_n: float | NDArray[np.float64],
+    r_weights: tuple[float, float],
 ) -> NDArray[np.float64]:
-    """(tau - tau_trim)' R (tau - tau_trim) at states (..., 8, N): the control part of the stage cost."""
+    """(tau - tau_trim)' R (tau - tau_trim) at states (..., 8, N): the control part of the stage cost.
+
+    tau_trim_n: one trim thrust, or one per state (N,).
+    """
     u = states[..., U, :]
     tau_u = thrust_n(states[..., RPM, :], k) - tau_trim_n
     tau_r = k.N_uu_delta * u * np.abs(u) * states[..., RUDDER, :]
@@ -89,12 +99,17 @@ class BinTrajectories:
     """The table entries of one velocity bin; K = n_controls ** segments.
 
     pose: (S, 3, K) x, y (m, start body frame), heading change (rad) at the
-    kept samples; velocity: (3, K) end (u, v, r); control_cost: (K,).
+    kept samples; velocity: (3, K) end (u, v, r); control_cost: (K,)
+    int (tau - tau_trim)' R (tau - tau_trim) dt; thrust_integral: (K,)
+    int (tau_u - tau_trim) dt (N s), which re-bases the control cost to the
+    trim of another speed:  with D = tau_trim - tau_trim',
+    int (tau_u - tau_trim')^2 dt = int (tau_u - tau_trim)^2 dt + 2 D int (tau_u - tau_trim) dt + D^2 T.
     """
 
     pose: NDArray[np.float64]
     velocity: NDArray[np.float64]
     control_cost: NDArray[np.float64]
+    thrust_integral: NDArray[np.float64]
 
 
 def build_bin(
@@ -113,6 +128,7 @@ def build_bin(
     every = steps_per_segment // samples_per_segment
     states = x0.reshape(8, 1)
     cost = np.zeros(1)
+    thrust = np.zeros(1)
     kept: list[NDArray[np.float64]] = []  # per segment, (samples_per_segment, 8, branches)
     for _ in range(segments):
         branches = states.shape[1]
@@ -121,9 +137,11 @@ def build_bin(
         traj = integrate(start, cmd, steps_per_segment, dt_s, k, sample_every=1)
         rate = control_cost_rate(np.concatenate([start[None], traj.samples]), k, tau_trim_n, r_weights)
         cost = np.repeat(cost, n) + dt_s * (0.5 * (rate[0] + rate[-1]) + rate[1:-1].sum(axis=0))
+        tau_u = thrust_n(np.concatenate([start[None, RPM], traj.samples[:, RPM]]), k) - tau_trim_n
+        thrust = np.repeat(thrust, n) + dt_s * (0.5 * (tau_u[0] + tau_u[-1]) + tau_u[1:-1].sum(axis=0))
         kept = [np.repeat(s, n, axis=-1) for s in kept]
         kept.append(traj.samples[every - 1 :: every])
         states = traj.final
     samples = np.concatenate(kept)  # (S, 8, K)
     pose = samples[:, [X, Y, PSI], :]
-    return BinTrajectories(pose=pose, velocity=states[[U, V, R]], control_cost=cost)
+    return BinTrajectories(pose=pose, velocity=states[[U, V, R]], control_cost=cost, thrust_integral=thrust)

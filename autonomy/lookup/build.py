@@ -22,7 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from autonomy.lookup.attainable import bin_initial_state, build_bin, trim_thrust_n
+from autonomy.lookup.attainable import bin_initial_state, build_bin, steady_turn_sideslip_per_yaw_rate_m
+from autonomy.lookup.near_field import discount_rate_per_s, tracking_cost_to_go
 from autonomy.lookup.proposition2 import (
     control_grids,
     estimate_constants,
@@ -39,7 +40,7 @@ from autonomy.lookup.value import (
     straight_grid,
     straight_relative,
 )
-from vehicle_model import ModelCoefficients, integrate, load_vehicle_params
+from vehicle_model import ModelCoefficients, integrate, load_vehicle_params, trim_thrust_n
 
 __all__ = ["build_tables", "default_table_dir"]
 
@@ -55,22 +56,27 @@ def _bin_values(spec: TableSpec) -> list[tuple[float, ...]]:
     return list(itertools.product(*(a.tolist() for a in spec.bin_axes)))
 
 
-def _bin_job(args: tuple[str, list[tuple[float, ...]]]) -> list[tuple[NDArray[np.float64], ...]]:
+def _bin_job(args: tuple[str, float, list[tuple[float, ...]]]) -> list[tuple[NDArray[np.float64], ...]]:
     """Worker: table entries and measured d_H of some bins (a top-level function, for pickling)."""
     spec = load_spec(args[0])
+    shear = args[1]
     k = load_vehicle_params(spec.vehicle_path).coefficients
     h = spec.horizon
-    tau_trim = trim_thrust_n(spec.cost.reference_speed_mps, k)
-    coarse, fine = control_grids(
-        np.array(spec.controls.rpm), np.radians(spec.controls.rudder_deg), spec.proposition2.refine, k
-    )
+    tau_trim = trim_thrust_n(spec.cost.nominal_speed_mps, k)
     scale = np.array(spec.proposition2.state_scale)
     out: list[tuple[NDArray[np.float64], ...]] = []
-    for u, v, r, d in args[1]:
-        x0 = bin_initial_state(u, v, r, d, k)
+    for u, w, r, d in args[2]:
+        x0 = bin_initial_state(u, w, r, d, k, shear)
+        base = spec.base_rpm(u, k)
+        coarse, fine = control_grids(
+            np.array(spec.controls.rpm_factor) * base,
+            np.radians(spec.controls.rudder_deg),
+            spec.proposition2.refine,
+            k,
+        )
         b = build_bin(
             x0,
-            spec.control_grid,
+            spec.absolute_controls(base, k),
             h.segments,
             h.steps_per_segment,
             h.samples_per_segment,
@@ -80,7 +86,7 @@ def _bin_job(args: tuple[str, list[tuple[float, ...]]]) -> list[tuple[NDArray[np
             (spec.cost.r[0], spec.cost.r[1]),
         )
         dh = measured_hausdorff(x0, coarse, fine, h.delta_s, h.dt_s, k, scale)
-        out.append((b.pose, b.velocity, b.control_cost, np.array(dh)))
+        out.append((b.pose, b.velocity, b.control_cost, b.thrust_integral, np.array(dh), np.array([base])))
     return out
 
 
@@ -89,14 +95,13 @@ def _chunks(items: list[tuple[float, ...]], size: int) -> Iterator[list[tuple[fl
         yield items[i : i + size]
 
 
-def _dp_transitions(spec: TableSpec, k: ModelCoefficients) -> tuple[Any, NDArray[np.float64]]:
-    """One-segment transitions of the constant controls from the cruise velocity."""
+def _dp_transitions(spec: TableSpec, k: ModelCoefficients, speed: float) -> tuple[Any, NDArray[np.float64]]:
+    """One-segment transitions of the constant controls from the straight run at ``speed``, priced at its trim."""
     h = spec.horizon
-    speed = spec.cost.reference_speed_mps
-    x0 = bin_initial_state(speed, 0.0, 0.0, 0.0, k)
+    x0 = bin_initial_state(speed, 0.0, 0.0, 0.0, k, 0.0)
     b = build_bin(
         x0,
-        spec.control_grid,
+        spec.absolute_controls(spec.base_rpm(speed, k), k),
         1,
         h.steps_per_segment,
         h.samples_per_segment,
@@ -119,15 +124,15 @@ def _vi_figures(sol: ValueSolution, seconds: float) -> dict[str, Any]:
     }
 
 
-def _value_functions(spec: TableSpec, k: ModelCoefficients) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
-    b, times = _dp_transitions(spec, k)
+def _straight_value(spec: TableSpec, k: ModelCoefficients, speed: float) -> ValueSolution:
+    """V(e, s, chi) for the reference moving at ``speed``, from that straight run's own transitions."""
+    b, times = _dp_transitions(spec, k, speed)
     q_along, q_cross, q_heading = spec.cost.q
-    sv, lv = spec.value.straight, spec.value.loiter
-    t0 = time.perf_counter()
+    sv = spec.value.straight
     g = straight_grid(sv.cross_track_m, sv.along_track_m, sv.heading_bins)
     pts = g.points()
-    path = straight_relative(pts[:, 0], pts[:, 1], pts[:, 2], b.pose, times, spec.cost.reference_speed_mps)
-    straight = solve_value(
+    path = straight_relative(pts[:, 0], pts[:, 1], pts[:, 2], b.pose, times, speed)
+    return solve_value(
         g,
         pts,
         path,
@@ -138,7 +143,20 @@ def _value_functions(spec: TableSpec, k: ModelCoefficients) -> tuple[dict[str, N
         sv.tolerance,
         sv.max_iterations,
     )
+
+
+def _value_functions(spec: TableSpec, k: ModelCoefficients) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    q_along, q_cross, q_heading = spec.cost.q
+    sv, lv = spec.value.straight, spec.value.loiter
+    straight: list[NDArray[np.float64]] = []
+    figures: dict[str, Any] = {"straight": {}}
+    for speed in sv.speeds_mps:
+        t0 = time.perf_counter()
+        sol = _straight_value(spec, k, speed)
+        straight.append(sol.values)
+        figures["straight"][f"{speed:g}"] = _vi_figures(sol, time.perf_counter() - t0)
     t1 = time.perf_counter()
+    b, times = _dp_transitions(spec, k, spec.cost.nominal_speed_mps)
     g = loiter_grid(lv.radial_m, lv.heading_bins)
     pts = g.points()
     path = loiter_relative(pts[:, 0], pts[:, 1], lv.radius_m, b.pose)
@@ -153,9 +171,21 @@ def _value_functions(spec: TableSpec, k: ModelCoefficients) -> tuple[dict[str, N
         lv.tolerance,
         lv.max_iterations,
     )
-    t2 = time.perf_counter()
-    arrays = {"v_straight": straight.values, "v_loiter": loiter.values}
-    return arrays, {"straight": _vi_figures(straight, t1 - t0), "loiter": _vi_figures(loiter, t2 - t1)}
+    figures["loiter"] = _vi_figures(loiter, time.perf_counter() - t1)
+    alpha = discount_rate_per_s(sv.discount, spec.horizon.delta_s)
+    near = np.stack(
+        [
+            tracking_cost_to_go(k, speed, (q_along, q_cross, q_heading), (spec.cost.r[0], spec.cost.r[1]), alpha)
+            for speed in sv.speeds_mps
+        ]
+    )
+    arrays = {
+        "v_straight": np.stack(straight),
+        "v_loiter": loiter.values,
+        "straight_speeds": np.array(sv.speeds_mps),
+        "near_field": near,
+    }
+    return arrays, figures
 
 
 def build_tables(
@@ -169,8 +199,9 @@ def build_tables(
     out = out if out is not None else default_table_dir(spec)
     k = load_vehicle_params(spec.vehicle_path).coefficients
     bins = _bin_values(spec)
+    shear = steady_turn_sideslip_per_yaw_rate_m(k, spec.cost.nominal_speed_mps)
     chunk = max(1, math.ceil(len(bins) / (8 * max(jobs, 1))))
-    jobs_args = [(str(spec.path), c) for c in _chunks(bins, chunk)]
+    jobs_args = [(str(spec.path), shear, c) for c in _chunks(bins, chunk)]
     results: list[tuple[NDArray[np.float64], ...]] = []
     bar = tqdm(total=len(bins) + 3, desc=f"tables {spec.name}", unit="bin", disable=not progress)
     with bar:
@@ -188,8 +219,10 @@ def build_tables(
         pose = np.stack([r[0] for r in results]).astype(np.float32).reshape(*shape, *results[0][0].shape)
         velocity = np.stack([r[1] for r in results]).astype(np.float32).reshape(*shape, *results[0][1].shape)
         cost = np.stack([r[2] for r in results]).astype(np.float32).reshape(*shape, -1)
-        measured = np.array([float(r[3][0]) for r in results]).reshape(shape)
-        measured_pos = np.array([float(r[3][1]) for r in results])
+        thrust = np.stack([r[3] for r in results]).astype(np.float32).reshape(*shape, -1)
+        measured = np.array([float(r[4][0]) for r in results]).reshape(shape)
+        measured_pos = np.array([float(r[4][1]) for r in results])
+        rpm_base = np.array([float(r[5][0]) for r in results]).reshape(shape)
 
         bar.set_postfix_str("Proposition 2")
         prop2 = _proposition2_figures(spec, k, measured)
@@ -211,11 +244,18 @@ def build_tables(
             "pose": pose,
             "velocity": velocity,
             "control_cost": cost,
+            "thrust_integral": thrust,
+            "rpm_base": rpm_base,
             "prop2_measured": measured,
+            "sideslip_per_yaw_rate": np.array([shear]),
             **values,
         }
         bar.set_postfix_str("bin interpolation check")
         bin_check = _bin_interpolation_check(spec, k, arrays)
+        # what the RAS-MPC tube starts from, as an array so that its checksum covers it
+        arrays["position_error_m"] = np.array(
+            [prop2["measured_position_m_max"] + bin_check["end_position_error_m_rms"]]
+        )
         bar.update(1)
     figures = {
         "sizes": {
@@ -236,7 +276,10 @@ def build_tables(
 
 def _proposition2_figures(spec: TableSpec, k: ModelCoefficients, measured: NDArray[np.float64]) -> dict[str, Any]:
     p = spec.proposition2
-    coarse, fine = control_grids(np.array(spec.controls.rpm), np.radians(spec.controls.rudder_deg), p.refine, k)
+    base = spec.base_rpm(spec.cost.nominal_speed_mps, k)
+    coarse, fine = control_grids(
+        np.array(spec.controls.rpm_factor) * base, np.radians(spec.controls.rudder_deg), p.refine, k
+    )
     xs = sample_admissible_states(spec.bin_axes, p.samples, k, np.random.default_rng(_SEED))
     c = estimate_constants(xs, coarse, fine, k, np.array(p.state_scale))
     bound = c.bound(spec.horizon.delta_s)
@@ -264,14 +307,16 @@ def _bin_interpolation_check(
     axes = spec.bin_axes
     h = spec.horizon
     seq = arrays["sequences"]
-    controls = arrays["controls"]
+    rpm_base = arrays["rpm_base"].reshape(-1)
     pose = arrays["pose"].reshape(-1, *arrays["pose"].shape[len(axes) :])
     pos_err, head_err = [], []
     for _ in range(n):
         q = [float(rng.uniform(a[0], a[-1])) for a in axes]
         simplex = bin_simplex(axes, q)
         table_end = np.tensordot(simplex.weight, pose[simplex.flat_index, -1], axes=1)  # (3, K)
-        x = np.repeat(bin_initial_state(q[0], q[1], q[2], q[3], k)[:, None], len(seq), axis=1)
+        x0 = bin_initial_state(q[0], q[1], q[2], q[3], k, float(arrays["sideslip_per_yaw_rate"][0]))
+        x = np.repeat(x0[:, None], len(seq), axis=1)
+        controls = spec.absolute_controls(float(simplex.weight @ rpm_base[simplex.flat_index]), k)  # as online
         for j in range(h.segments):
             x = integrate(x, controls[seq[:, j]].T, h.steps_per_segment, h.dt_s, k).final
         pos_err.append(np.hypot(table_end[0] - x[0], table_end[1] - x[1]))

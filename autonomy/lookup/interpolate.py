@@ -87,8 +87,10 @@ from vehicle_model.errors import RasauvError
 __all__ = [
     "GridAxis",
     "GridError",
+    "KuhnLocation3",
     "RegularGrid",
     "kuhn_interpolate",
+    "kuhn_locate_3d",
     "kuhn_weights",
     "multilinear_interpolate",
     "outside_grid",
@@ -238,8 +240,8 @@ def _c_strides(shape: tuple[int, ...]) -> tuple[int, ...]:
     return tuple(strides)
 
 
-def _cell_coordinates(axis: GridAxis, x: FloatArray) -> tuple[IntArray, FloatArray, _FlatStep]:
-    """Cell index ``i``, fraction ``f in [0, 1]`` and index step to the upper node.
+def _cell_coordinates(axis: GridAxis, x: FloatArray) -> tuple[IntArray, FloatArray, _FlatStep, FloatArray | None]:
+    """Cell index ``i``, fraction ``f in [0, 1]``, index step to the upper node and the clamped excess.
 
     With ``u = (x - start) / step`` (node units):
 
@@ -249,6 +251,9 @@ def _cell_coordinates(axis: GridAxis, x: FloatArray) -> tuple[IntArray, FloatArr
     * periodic: ``u`` is reduced modulo ``count`` and ``i = min(floor(u),
       count - 1)`` (the min catches ``mod`` rounding up to exactly ``count``);
       the step is ``+1``, or ``1 - count`` across the seam back to node 0.
+
+    The excess is how far beyond the axis range ``x`` was (axis units, >= 0),
+    None on periodic axes, which never clamp.
     """
     u = (x - axis.start) * (1.0 / axis.step)
     if axis.periodic:
@@ -258,24 +263,37 @@ def _cell_coordinates(axis: GridAxis, x: FloatArray) -> tuple[IntArray, FloatArr
         # u >= 0, so truncation is floor and cheaper.
         i = np.minimum(u.astype(np.intp), axis.count - 1)
         step: _FlatStep = np.where(i == axis.count - 1, 1 - axis.count, 1).astype(np.intp)
+        excess = None
     else:
-        u = np.clip(u, 0.0, axis.count - 1)
+        c = np.clip(u, 0.0, axis.count - 1)
+        excess = np.abs(u - c) * axis.step
+        u = c
         i = np.minimum(u.astype(np.intp), axis.count - 2)
         step = 1
-    return i, u - i, step
+    return i, u - i, step, excess
 
 
-def _locate(grid: RegularGrid, q: FloatArray) -> tuple[IntArray, list[FloatArray], list[_FlatStep]]:
-    """Flat index of each query's cell origin, per-axis fractions and flat steps."""
+def _locate_with_excess(
+    grid: RegularGrid, q: FloatArray
+) -> tuple[IntArray, list[FloatArray], list[_FlatStep], list[FloatArray | None]]:
+    """Flat index of each query's cell origin, per-axis fractions, flat steps and clamped excess."""
     strides = _c_strides(grid.shape)
     base: IntArray = np.zeros(q.shape[0], dtype=np.intp)
     fracs: list[FloatArray] = []
     flat_steps: list[_FlatStep] = []
+    excess: list[FloatArray | None] = []
     for k, axis in enumerate(grid.axes):
-        i, f, step = _cell_coordinates(axis, q[:, k])
+        i, f, step, x = _cell_coordinates(axis, q[:, k])
         base += i * strides[k]
         fracs.append(f)
         flat_steps.append(step * strides[k])
+        excess.append(x)
+    return base, fracs, flat_steps, excess
+
+
+def _locate(grid: RegularGrid, q: FloatArray) -> tuple[IntArray, list[FloatArray], list[_FlatStep]]:
+    """Flat index of each query's cell origin, per-axis fractions and flat steps."""
+    base, fracs, flat_steps, _ = _locate_with_excess(grid, q)
     return base, fracs, flat_steps
 
 
@@ -342,7 +360,108 @@ def _kuhn_2d(flat: NDArray[Any], base: IntArray, fracs: list[FloatArray], flat_s
     return out
 
 
-def _kuhn_3d(flat: NDArray[Any], base: IntArray, fracs: list[FloatArray], flat_steps: list[_FlatStep]) -> FloatArray:
+@dataclass(frozen=True)
+class KuhnLocation3:
+    """Where N queries fall in a 3-D grid: the four simplex vertices and the sorted fractions.
+
+    ``L = V[v0] + a (V[v1] - V[v0]) + b (V[v2] - V[v1]) + c (V[v3] - V[v2])`` for
+    any table on the grid (:meth:`evaluate`), so several tables on one grid
+    (the value functions of neighbouring reference speeds) share one location.
+    ``excess`` (N, 3) is how far beyond each axis's range the query was
+    clamped (axis units; zero on periodic axes and inside the grid).
+    """
+
+    vertices: tuple[IntArray, IntArray, IntArray, IntArray]
+    a: FloatArray
+    b: FloatArray
+    c: FloatArray
+    excess: FloatArray
+
+    def evaluate(self, flat: NDArray[Any]) -> FloatArray:
+        v0, v1, v2, v3 = (np.take(flat, v) for v in self.vertices)
+        out: FloatArray = v0 + self.a * (v1 - v0) + self.b * (v2 - v1) + self.c * (v3 - v2)
+        return out
+
+
+@dataclass(frozen=True)
+class _Rows3:
+    """A 3-D grid's per-axis constants as (3, 1) columns, for row arithmetic on (3, N) queries."""
+
+    start: FloatArray
+    inv_step: FloatArray
+    step: FloatArray
+    upper: FloatArray  # count - 1 (inf on a periodic axis: it wraps instead)
+    top_cell: IntArray  # count - 2, or count - 1 on a periodic axis
+    strides: IntArray  # (3,)
+    periodic: tuple[int, ...]
+
+
+def _rows3(grid: RegularGrid) -> _Rows3:
+    cached = _ROWS3.get(grid)
+    if cached is None:
+        ax = grid.axes
+
+        def col(v: list[float]) -> FloatArray:
+            return np.array(v, dtype=np.float64)[:, None]
+
+        cached = _Rows3(
+            start=col([a.start for a in ax]),
+            inv_step=col([1.0 / a.step for a in ax]),
+            step=col([a.step for a in ax]),
+            upper=col([np.inf if a.periodic else a.count - 1.0 for a in ax]),
+            top_cell=np.array([[a.count - 1 if a.periodic else a.count - 2] for a in ax], dtype=np.intp),
+            strides=np.array(_c_strides(grid.shape), dtype=np.intp),
+            periodic=tuple(k for k, a in enumerate(ax) if a.periodic),
+        )
+        _ROWS3[grid] = cached
+    return cached
+
+
+_ROWS3: dict[RegularGrid, _Rows3] = {}
+
+
+def kuhn_locate_3d(grid: RegularGrid, queries: ArrayLike, *, axis_major: bool = False) -> KuhnLocation3:
+    """The Kuhn simplex of each query in a 3-D grid, for :meth:`KuhnLocation3.evaluate`.
+
+    queries: (N, 3), or (3, N) with ``axis_major`` (each coordinate a
+    contiguous row, as the controller's end points come).  The same cells,
+    fractions, clamping and wrapping as :func:`_cell_coordinates`, computed
+    as whole-row operations on the (3, N) layout (the controller locates 1225
+    end points per lookup, where a numpy call's overhead is the cost), with a
+    floor in place of ``np.mod`` on the periodic axis.
+    """
+    if grid.ndim != 3:
+        raise GridError(f"kuhn_locate_3d: expected a 3-D grid, got {grid.ndim}-D")
+    if axis_major:
+        q = np.asarray(queries, dtype=np.float64)
+        if q.ndim != 2 or q.shape[0] != 3:
+            raise GridError(f"queries: expected shape (3, N), got {q.shape}")
+        if not np.isfinite(q).all():
+            raise GridError("queries: expected finite coordinates, got NaN or inf")
+    else:
+        q = _as_queries(grid, queries).T
+    g = _rows3(grid)
+    u = (q - g.start) * g.inv_step  # node units, (3, N)
+    for k in g.periodic:
+        count = grid.axes[k].count
+        u[k] -= count * np.floor(u[k] * (1.0 / count))
+    clamped = np.clip(u, 0.0, g.upper)
+    excess = np.abs(u - clamped) * g.step  # zero inside the grid and on the periodic axis
+    i = np.minimum(clamped.astype(np.intp), g.top_cell)  # clamped >= 0: truncation is floor
+    f = clamped - i
+    st = g.strides
+    base = i[0] * st[0] + i[1] * st[1] + i[2] * st[2]
+    steps = np.empty(i.shape, dtype=np.intp)
+    steps[:] = st[:, None]
+    for k in g.periodic:  # across the seam the step goes back to node 0
+        count = grid.axes[k].count
+        steps[k] = np.where(i[k] == count - 1, (1 - count) * st[k], st[k])
+    return _kuhn_3d_location(base, [f[0], f[1], f[2]], [steps[0], steps[1], steps[2]], excess.T)
+
+
+def _kuhn_3d_location(
+    base: IntArray, fracs: list[FloatArray], flat_steps: list[_FlatStep], excess: FloatArray
+) -> KuhnLocation3:
     """n = 3 without argsort: only the largest and smallest fraction's axes matter.
 
     With ``a >= b >= c`` the sorted fractions, ``v_1 = v_0 + e_argmax``,
@@ -363,12 +482,11 @@ def _kuhn_3d(flat: NDArray[Any], base: IntArray, fracs: list[FloatArray], flat_s
     c = np.minimum(np.minimum(f0, f1), f2)
     b = (f0 + f1 + f2) - a - c
     top = base + s0 + s1 + s2
-    V0 = np.take(flat, base)
-    V1 = np.take(flat, base + step_max)
-    V2 = np.take(flat, top - step_min)
-    V3 = np.take(flat, top)
-    out: FloatArray = V0 + a * (V1 - V0) + b * (V2 - V1) + c * (V3 - V2)
-    return out
+    return KuhnLocation3((base, base + step_max, top - step_min, top), a, b, c, excess)
+
+
+def _kuhn_3d(flat: NDArray[Any], base: IntArray, fracs: list[FloatArray], flat_steps: list[_FlatStep]) -> FloatArray:
+    return _kuhn_3d_location(base, fracs, flat_steps, np.zeros((base.shape[0], 3))).evaluate(flat)
 
 
 def kuhn_interpolate(

@@ -21,7 +21,9 @@ from numpy.typing import NDArray
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from vehicle_model.errors import ConfigError
+from vehicle_model.params import ModelCoefficients
 from vehicle_model.tomlconfig import load_toml
+from vehicle_model.trim import straight_run_rpm
 
 __all__ = ["DEFAULT_SPEC_FILE", "TableSpec", "file_sha256", "load_spec"]
 
@@ -43,13 +45,32 @@ class _Section(BaseModel):
 
 
 class Controls(_Section):
-    rpm: Levels
-    rudder_deg: Levels
+    """Omega_eps: propeller levels relative to the rate that holds the start speed, absolute rudder levels.
 
-    @field_validator("rpm", "rudder_deg")
+    A candidate's propeller command is ``rpm_factor * n_hold(u0)``, with
+    n_hold the straight-run rate of the start speed u0 (of
+    ``min_base_speed_mps`` below it, so that a vehicle at rest can start),
+    clipped to the propeller's range.  Relative levels give every speed a
+    candidate that holds it: a reference speed between absolute levels would
+    otherwise be held by dithering between them, with a steady along-track
+    error where the thrust that closes it costs more than the error.
+    """
+
+    rpm_factor: Levels
+    rudder_deg: Levels
+    min_base_speed_mps: Positive = 0.5
+
+    @field_validator("rpm_factor", "rudder_deg")
     @classmethod
     def _increasing(cls, v: list[float], info: Any) -> list[float]:
         return _strictly_increasing(info.field_name, v)
+
+    @field_validator("rpm_factor")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if v[0] <= 0.0:
+            raise ValueError(f"rpm_factor levels must be > 0, got {v}")
+        return v
 
 
 class Horizon(_Section):
@@ -78,21 +99,37 @@ class Horizon(_Section):
 
 
 class Bins(_Section):
+    """Initial-velocity bins.
+
+    The sway axis is the sideslip beyond the steady turn's: ``sideslip = v + a r``,
+    with ``a`` the ratio -v/r of the vehicle's steady full-rudder turn at the
+    nominal speed (from the vehicle model, recorded in the table).  Sway and
+    yaw rate move together in every turn, so sheared bins cover the states
+    the vehicle visits with a third of the levels a plain v axis needs.
+    """
+
     u_mps: Levels
-    v_mps: Levels
+    sideslip_mps: Levels
     r_radps: Levels
     rudder_deg: Levels
 
-    @field_validator("u_mps", "v_mps", "r_radps", "rudder_deg")
+    @field_validator("u_mps", "sideslip_mps", "r_radps", "rudder_deg")
     @classmethod
     def _increasing(cls, v: list[float], info: Any) -> list[float]:
         return _strictly_increasing(info.field_name, v)
 
 
 class Cost(_Section):
+    """Stage-cost weights; thrust is priced against the trim thrust of the reference speed.
+
+    ``nominal_speed_mps`` is the cruise: the stored control cost is relative
+    to its trim (re-based online to the trim of any reference speed), and the
+    sideslip shear and the loiter value are taken at it.
+    """
+
     q: Annotated[list[NonNegative], Field(min_length=3, max_length=3)]
     r: Annotated[list[NonNegative], Field(min_length=2, max_length=2)]
-    reference_speed_mps: Positive
+    nominal_speed_mps: Positive
 
 
 def _check_axis(v: tuple[float, float, int]) -> tuple[float, float, int]:
@@ -114,8 +151,21 @@ class _ValueGrid(_Section):
 
 
 class StraightValue(_ValueGrid):
+    """V(e, s, chi) of leg tracking, one table per reference speed (the paper's Remark 2).
+
+    Online, V at a reference speed between two of ``speeds_mps`` is the
+    linear blend of their tables; a speed outside them is clamped to the
+    nearest and reported.
+    """
+
     cross_track_m: AxisRange
     along_track_m: AxisRange
+    speeds_mps: Annotated[list[Positive], Field(min_length=1)]
+
+    @field_validator("speeds_mps")
+    @classmethod
+    def _increasing(cls, v: list[float], info: Any) -> list[float]:
+        return _strictly_increasing(info.field_name, v)
 
 
 class LoiterValue(_ValueGrid):
@@ -137,7 +187,7 @@ class Proposition2(_Section):
 class TableSpec(_Section):
     """A validated table build spec; ``path`` is where it was read from."""
 
-    schema_: Literal[1] = Field(alias="schema")
+    schema_: Literal[2] = Field(alias="schema")
     name: str = Field(min_length=1)
     vehicle: str
     controls: Controls
@@ -155,15 +205,25 @@ class TableSpec(_Section):
 
     @cached_property
     def control_grid(self) -> NDArray[np.float64]:
-        """Omega_eps as an array (n_controls, 2) of (rpm, rudder_rad), rpm-major."""
-        rpm, rud = np.meshgrid(self.controls.rpm, np.radians(self.controls.rudder_deg), indexing="ij")
+        """Omega_eps as an array (n_controls, 2) of (rpm factor, rudder_rad), rpm-major."""
+        rpm, rud = np.meshgrid(self.controls.rpm_factor, np.radians(self.controls.rudder_deg), indexing="ij")
         return np.stack([rpm.ravel(), rud.ravel()], axis=1)
+
+    def base_rpm(self, u_mps: float, k: ModelCoefficients) -> float:
+        """The propeller rate the factors multiply at start speed ``u_mps``: the straight-run rate."""
+        return straight_run_rpm(max(u_mps, self.controls.min_base_speed_mps), k)
+
+    def absolute_controls(self, base_rpm: float, k: ModelCoefficients) -> NDArray[np.float64]:
+        """Omega_eps (n_controls, 2) as (rpm, rudder_rad) for a base rate, clipped to the propeller's range."""
+        g = self.control_grid.copy()
+        g[:, 0] = np.clip(g[:, 0] * base_rpm, k.rpm_min, k.rpm_max)
+        return g
 
     @cached_property
     def bin_axes(self) -> tuple[NDArray[np.float64], ...]:
-        """The bin levels (u m/s, v m/s, r rad/s, rudder rad)."""
+        """The bin levels (u m/s, sideslip m/s, r rad/s, rudder rad)."""
         b = self.bins
-        return (np.array(b.u_mps), np.array(b.v_mps), np.array(b.r_radps), np.radians(b.rudder_deg))
+        return (np.array(b.u_mps), np.array(b.sideslip_mps), np.array(b.r_radps), np.radians(b.rudder_deg))
 
     @property
     def bin_shape(self) -> tuple[int, ...]:

@@ -38,7 +38,7 @@ __all__ = [
     "write_table_dir",
 ]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 MANIFEST = "manifest.json"
 
 
@@ -57,12 +57,15 @@ _BUILDER_SOURCES = (
     "vehicle_model/current.py",
     "vehicle_model/dynamics.py",
     "vehicle_model/integrate.py",
+    "vehicle_model/manoeuvres.py",
     "vehicle_model/params.py",
     "vehicle_model/state.py",
+    "vehicle_model/trim.py",
     "autonomy/lookup/attainable.py",
     "autonomy/lookup/bins.py",
     "autonomy/lookup/build.py",
     "autonomy/lookup/interpolate.py",
+    "autonomy/lookup/near_field.py",
     "autonomy/lookup/proposition2.py",
     "autonomy/lookup/spec.py",
     "autonomy/lookup/value.py",
@@ -167,6 +170,8 @@ def open_table_dir(directory: Path | str, spec: TableSpec | None = None, check_s
             f"{directory / MANIFEST}: table format {version} is newer than this rasauv reads "
             f"({FORMAT_VERSION}); upgrade rasauv or {hint}"
         )
+    if version < FORMAT_VERSION:
+        raise StaleTableError(f"{directory / MANIFEST}: table format {version} is older than this rasauv's; {hint}")
     if spec is not None:
         for key, path in (("spec_sha256", spec.path), ("vehicle_sha256", spec.vehicle_path)):
             if manifest.get(key) != file_sha256(path):
