@@ -8,58 +8,102 @@ users who want to compare on their own vehicles.
 
 from __future__ import annotations
 
-from autonomy.control.mpc import AsMpc, CandidateCosts, Controller, MpcConfig, RasMpc, evaluate_candidates
-from autonomy.control.path import PathReference
+from collections.abc import Callable
+
+from autonomy.control.config import (
+    DEFAULT_SETTINGS,
+    ControllerSettings,
+    LosPidConfig,
+    MpcConfig,
+    NmpcConfig,
+    load_controller_settings,
+)
+from autonomy.control.mpc import AsMpc, CandidateCosts, Controller, CostTerms, RasMpc, Timer, evaluate_candidates
+from autonomy.control.path import Path, PathFollower, SpeedSchedule
 from autonomy.control.types import (
-    CircleObstacle,
+    NO_CONTEXT,
+    ControlContext,
     ControlDecision,
+    ControllerName,
     ControlStatus,
-    Estimate,
+    DecisionReason,
     LegReference,
     LoiterReference,
-    NeighbourPrediction,
     Reference,
 )
 from autonomy.lookup.tables import LookupTables
-from vehicle_model import ModelCoefficients
+from vehicle_model import ConfigError, ModelCoefficients
 
 __all__ = [
     "CONTROLLERS",
+    "DEFAULT_SETTINGS",
+    "NO_CONTEXT",
     "AsMpc",
     "CandidateCosts",
-    "CircleObstacle",
+    "ControlContext",
     "ControlDecision",
     "ControlStatus",
     "Controller",
-    "Estimate",
+    "ControllerName",
+    "ControllerSettings",
+    "CostTerms",
+    "DecisionReason",
     "LegReference",
     "LoiterReference",
+    "LosPidConfig",
     "MpcConfig",
-    "NeighbourPrediction",
-    "PathReference",
+    "NmpcConfig",
+    "Path",
+    "PathFollower",
     "RasMpc",
     "Reference",
+    "SpeedSchedule",
+    "Timer",
     "evaluate_candidates",
+    "load_controller_settings",
     "make_controller",
 ]
 
-CONTROLLERS = ("ras_mpc", "as_mpc", "los_pid", "nmpc")
+Factory = Callable[[LookupTables, ModelCoefficients, ControllerSettings], Controller]
 
 
-def make_controller(name: str, tables: LookupTables, k: ModelCoefficients) -> Controller:
-    """A controller by its configuration name (one of :data:`CONTROLLERS`)."""
-    if name == "ras_mpc":
-        return RasMpc(tables)
-    if name == "as_mpc":
-        return AsMpc(tables)
-    if name == "los_pid":
-        from autonomy.control.baselines.los_pid import LosPid
+def _los_pid(t: LookupTables, k: ModelCoefficients, s: ControllerSettings) -> Controller:
+    from autonomy.control.baselines.los_pid import LosPid
 
-        return LosPid(k)
-    if name == "nmpc":
+    return LosPid(k, s.los_pid)
+
+
+def _nmpc(which: ControllerName) -> Factory:
+    def make(t: LookupTables, k: ModelCoefficients, s: ControllerSettings) -> Controller:
         try:
             from autonomy.control.baselines.nmpc import Nmpc
         except ImportError:
-            raise ValueError("controller 'nmpc' needs casadi: pip install 'rasauv[bench]'") from None
-        return Nmpc(tables, k)
-    raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+            raise ConfigError(f"controller {which.value!r} needs casadi: pip install 'rasauv[bench]'") from None
+        return Nmpc(t, k, getattr(s, which.value), name=which)
+
+    return make
+
+
+CONTROLLERS: dict[ControllerName, Factory] = {
+    ControllerName.RAS_MPC: lambda t, k, s: RasMpc(t, s.ras_mpc),
+    ControllerName.AS_MPC: lambda t, k, s: AsMpc(t, s.as_mpc),
+    ControllerName.LOS_PID: _los_pid,
+    ControllerName.NMPC: _nmpc(ControllerName.NMPC),
+    ControllerName.NMPC_LONG: _nmpc(ControllerName.NMPC_LONG),
+}
+"""Every selectable controller; the command line's choices come from here."""
+
+
+def make_controller(
+    name: ControllerName | str,
+    tables: LookupTables,
+    k: ModelCoefficients,
+    settings: ControllerSettings = DEFAULT_SETTINGS,
+) -> Controller:
+    """A controller by its configuration name, tuned by ``settings``."""
+    try:
+        key = ControllerName(name)
+    except ValueError:
+        choices = ", ".join(n.value for n in ControllerName)
+        raise ConfigError(f"unknown controller {name!r}; expected one of {choices}") from None
+    return CONTROLLERS[key](tables, k, settings)

@@ -2,134 +2,200 @@
 
 AS-MPC step (DESIGN 5.4): place every candidate of the attainable-set table
 at the state, J_k = running_k + gamma^m V(end_k) + penalties_k for all k at
-once, apply the first control of the feasible argmin for Delta, slide.
+once (:func:`evaluate_candidates`, the terms in :mod:`autonomy.control.cost`),
+apply the first control of the feasible argmin for Delta, slide.
+
+The reference speed can be any: V, its near-field quadratic and the trim
+that prices thrust are those of the water-relative speed the leg asks for,
+blended between the speeds the tables cover (clamped outside them and
+reported in the decision).
 
 RAS-MPC (DESIGN 5.5) adds three things:
 
-1. relaxed choice: every feasible k with J_k <= J* + rho |J*| is acceptable,
-   and of those the one whose first command is nearest the previous command
-   is applied (no chattering between near-equal minima);
+1. relaxed choice: every feasible k with J_k <= J* + max(rho |J*|, floor) is
+   acceptable, and of those the one whose first command is nearest the
+   previous command is applied (no chattering between near-equal minima);
 2. the loop is closed inside Delta: at every estimator update the observed
    position is compared with the applied candidate's stored trajectory; a
    departure beyond the tube radius (the table's own position error, from
    Proposition 2 and the bin interpolation, plus ``tube_sigma`` times the
    estimate's position standard deviation) triggers a new lookup at once;
-3. the estimated water current drifts the table (AS-MPC plans as if the
-   water were still).
+3. the estimated water current drifts the table and sets the crab angle
+   (AS-MPC plans as if the water were still).
 
 A step never raises on the control path: a non-finite estimate holds the
 previous command (status BAD_INPUT); no feasible candidate gives the
 least-bad one (status INFEASIBLE), which the mission automaton acts on.
+The step's compute time comes from an injected timer, so that a log made
+with a fake timer is reproducible bit for bit.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from functools import cached_property
+from typing import ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from autonomy.control.config import DEFAULT_SETTINGS, MpcConfig
 from autonomy.control.cost import (
+    LegSituation,
     cohesion_penalty,
+    command_change_penalty,
+    control_cost,
+    field_cost,
+    leg_errors,
+    leg_situation,
+    leg_terminal_cost,
+    loiter_terminal_cost,
     min_separation_m,
     obstacle_clearance_m,
     obstacle_penalty,
     running_state_cost,
+    separation_penalty,
 )
 from autonomy.control.types import (
-    CircleObstacle,
+    NO_CONTEXT,
+    ControlContext,
     ControlDecision,
+    ControllerName,
     ControlStatus,
-    Estimate,
+    DecisionReason,
     LegReference,
     LoiterReference,
-    NeighbourPrediction,
     Reference,
 )
-from autonomy.lookup.frames import leg_frame, loiter_frame
-from autonomy.lookup.obstacle_field import TravelTimeField
-from autonomy.lookup.tables import LookupTables
+from autonomy.lookup.frames import loiter_frame
+from autonomy.lookup.tables import BodyCloud, LookupTables, SpeedBlend
+from autonomy.lookup.transform import place_cloud
 from autonomy.lookup.value import trapezoid_weights
+from autonomy.records import CircleObstacle, Estimate
+from vehicle_model import straight_run_rpm, trim_thrust_n
 from vehicle_model.angles import wrap_pi
 
-__all__ = ["AsMpc", "CandidateCosts", "Controller", "MpcConfig", "RasMpc", "evaluate_candidates"]
+__all__ = ["AsMpc", "CandidateCosts", "Controller", "CostTerms", "RasMpc", "Timer", "evaluate_candidates"]
+
+Timer = Callable[[], float]
+"""Seconds from an arbitrary origin (``time.perf_counter`` on a vehicle, a fake in tests)."""
 
 
 class Controller(Protocol):
     """What every controller offers (AS-MPC, RAS-MPC and the baselines)."""
 
-    name: str
+    @property
+    def name(self) -> ControllerName: ...
 
-    def step(
-        self,
-        est: Estimate,
-        reference: Reference,
-        obstacles: tuple[CircleObstacle, ...] = (),
-        neighbours: tuple[NeighbourPrediction, ...] = (),
-        field: TravelTimeField | None = None,
-    ) -> ControlDecision: ...
+    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision: ...
+
+    def reset(self) -> None: ...
 
 
 @dataclass(frozen=True)
-class MpcConfig:
-    """Tuning of the lookup controllers; every default is the benchmark's.
+class CostTerms:
+    """Each term of J (K,) as :func:`evaluate_candidates` added it (zeros where a term does not apply)."""
 
-    relax_rho: RAS-MPC's relaxation (5 % of J*); tube_floor_m and tube_sigma
-    size the tube beyond the table's own error; obstacle_margin_m is how far
-    beyond d_s the obstacle penalty reaches; separation_min_m is the hard
-    inter-vehicle limit, separation_soft_m where its penalty starts;
-    field_weight prices a metre of the fast-marching travel distance and
-    field_heading_weight the heading away from its descent direction.
-    """
+    running: NDArray[np.float64]
+    terminal: NDArray[np.float64]  # already discounted by gamma^m
+    control: NDArray[np.float64]
+    change: NDArray[np.float64]
+    obstacle: NDArray[np.float64]
+    separation: NDArray[np.float64]
+    cohesion: NDArray[np.float64]
+    field: NDArray[np.float64]
 
-    relax_rho: float = 0.05
-    tube_floor_m: float = 0.5
-    tube_sigma: float = 3.0
-    obstacle_margin_m: float = 10.0
-    obstacle_weight: float = 500.0
-    separation_min_m: float = 3.0
-    separation_soft_m: float = 8.0
-    separation_weight: float = 200.0
-    cohesion_weight: float = 0.2
-    field_weight: float = 5.0
-    field_heading_weight: float = 20.0
-    leg_clear_lookahead_m: float = 40.0
-    replan_period_s: float | None = None  # None: every Delta, as the paper
+    def total(self) -> NDArray[np.float64]:
+        terms = (
+            self.running,
+            self.terminal,
+            self.change,
+            self.obstacle,
+            self.separation,
+            self.cohesion,
+            self.field,
+        )
+        out = self.control.copy()
+        for term in terms:
+            if term is not _ZEROS.get(term.shape[0]):  # the shared zeros of a term that does not apply
+                out += term
+        return out
 
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.relax_rho < 1.0:
-            raise ValueError(f"MpcConfig.relax_rho must be in [0, 1), got {self.relax_rho}")
-        if self.separation_min_m >= self.separation_soft_m:
-            raise ValueError("MpcConfig.separation_min_m must be below separation_soft_m")
+
+_ZEROS: dict[int, NDArray[np.float64]] = {}
+
+
+def _zeros(n: int) -> NDArray[np.float64]:
+    """One read-only zero array per size, standing for every term that does not apply."""
+    z = _ZEROS.get(n)
+    if z is None:
+        z = np.zeros(n)
+        z.flags.writeable = False
+        _ZEROS[n] = z
+    return z
 
 
 @dataclass(frozen=True)
 class CandidateCosts:
-    """J (K,), feasibility (K,), the worst safety margin (K,) and the placed path (S+1, 2, K)."""
+    """J (K,), its terms, feasibility (K,), the worst safety margin (K,) and what the tables served."""
 
     J: NDArray[np.float64]
+    terms: CostTerms
     feasible: NDArray[np.bool_]
     margin_m: NDArray[np.float64]
-    path_ne_m: NDArray[np.float64]
+    cloud: BodyCloud
+    start: Estimate
+    current_ne_mps: tuple[float, float]
+    sample_times_s: NDArray[np.float64]
     using_field: bool
+    speed: SpeedBlend | None  # None on a loiter
+
+    @cached_property
+    def path_ne_m(self) -> NDArray[np.float64]:
+        """(S+1, 2, K) world positions of every candidate: the start, then the samples."""
+        return _world_path(self.cloud, self.start, self.sample_times_s, self.current_ne_mps)
+
+
+def _world_path(
+    cloud: BodyCloud, est: Estimate, times_s: NDArray[np.float64], current_ne_mps: tuple[float, float]
+) -> NDArray[np.float64]:
+    pose = place_cloud(cloud.pose, est.x_m, est.y_m, est.psi_rad, times_s, current_ne_mps)
+    K = pose.shape[2]
+    path = np.empty((pose.shape[0] + 1, 2, K))
+    path[0, 0], path[0, 1] = est.x_m, est.y_m
+    path[1:] = pose[:, :2, :]
+    return path
 
 
 def leg_blocked(est: Estimate, leg: LegReference, obstacles: tuple[CircleObstacle, ...], lookahead_m: float) -> bool:
     """True while an inflated obstacle lies between the vehicle and the leg ``lookahead_m`` ahead of it."""
+    if not obstacles:
+        return False
     h = leg.heading_rad
     c, s = math.cos(h), math.sin(h)
     along = (est.x_m - leg.start_ne_m[0]) * c + (est.y_m - leg.start_ne_m[1]) * s
     ahead = min(along + lookahead_m, leg.length_m)
     target = (leg.start_ne_m[0] + ahead * c, leg.start_ne_m[1] + ahead * s)
-    if not obstacles:
-        return False
     segment = np.array([[[est.x_m], [est.y_m]], [[target[0]], [target[1]]]])  # (2, 2, 1): one straight path
     centers = np.array([o.center_ne_m for o in obstacles])
     inflated = np.array([o.radius_m + o.safety_m for o in obstacles])
     return bool((obstacle_clearance_m(segment, centers, inflated) < 0.0).any())
+
+
+def _near_obstacles(
+    obstacles: tuple[CircleObstacle, ...], est: Estimate, reach_m: float, current_ne_mps: tuple[float, float]
+) -> tuple[CircleObstacle, ...]:
+    """The obstacles some candidate can come within the penalty's reach of; the others cost nothing."""
+    drift = 4.0 * (abs(current_ne_mps[0]) + abs(current_ne_mps[1]))
+    return tuple(
+        o
+        for o in obstacles
+        if math.hypot(o.center_ne_m[0] - est.x_m, o.center_ne_m[1] - est.y_m) - o.radius_m - o.safety_m
+        < reach_m + drift
+    )
 
 
 def evaluate_candidates(
@@ -138,87 +204,158 @@ def evaluate_candidates(
     reference: Reference,
     config: MpcConfig,
     current_ne_mps: tuple[float, float],
-    obstacles: tuple[CircleObstacle, ...] = (),
-    neighbours: tuple[NeighbourPrediction, ...] = (),
-    field: TravelTimeField | None = None,
+    context: ControlContext = NO_CONTEXT,
+    previous_rudder_rad: float | None = None,
 ) -> CandidateCosts:
-    """J, feasibility and safety margin of every candidate from ``est`` (pure in its inputs)."""
-    c = tables.candidates(
-        est.x_m, est.y_m, est.psi_rad, est.u_mps, est.v_mps, est.r_radps, est.rudder_rad, current_ne_mps
-    )
-    times = c.sample_times_s
-    K = c.pose.shape[2]
-    tw = trapezoid_weights(times)
-    start = np.broadcast_to(np.array([est.x_m, est.y_m, est.psi_rad])[None, :, None], (1, 3, K))
-    pose = np.concatenate([start, c.pose])  # (S+1, 3, K)
-    path = pose[:, :2, :]
-    segments = tables.spec.horizon.segments
-    J = c.control_cost.astype(np.float64).copy()
-    using_field = False
+    """J, its terms, feasibility and safety margin of every candidate from ``est`` (pure in its inputs).
 
+    ``current_ne_mps`` is the current the tables are drifted by (RAS-MPC: the
+    estimate's; AS-MPC: none); ``previous_rudder_rad`` the command the change
+    penalty measures from (None: no change penalty).
+    """
+    cloud = tables.body_cloud(est.u_mps, est.v_mps, est.r_radps, est.rudder_rad)
+    times = tables.sample_times_s
+    K = cloud.pose.shape[2]
+    tw = trapezoid_weights(times)
+    zeros = _zeros(K)
+    running = terminal = field = zeros
+    control = cloud.control_cost
+    gamma_m = 1.0
+    blend: SpeedBlend | None = None
+    using_field = False
     if isinstance(reference, LegReference):
-        using_field = field is not None and leg_blocked(est, reference, obstacles, config.leg_clear_lookahead_m)
-        if using_field:
-            assert field is not None
-            ends = pose[-1, :2, :].T
-            travel = field.time_s(ends) * field.speed_mps  # metres along the detour
-            direction = field.gradient_direction(ends)
-            desired = np.arctan2(direction[:, 1], direction[:, 0])
-            chi = wrap_pi(pose[-1, 2, :] - np.where(np.isfinite(desired), desired, pose[-1, 2, :]))
-            J += config.field_weight * np.where(np.isfinite(travel), travel, 1e9)
-            J += config.field_heading_weight * chi * chi
+        using_field = context.field is not None and leg_blocked(
+            est, reference, context.obstacles, config.leg_clear_lookahead_m
+        )
+        situation = leg_situation(reference.speed_mps, reference.heading_rad, current_ne_mps)
+        sv = tables.straight_values
+        blend = sv.blend(situation.water_speed_mps)
+        control = control_cost(
+            cloud.control_cost,
+            cloud.thrust_integral,
+            trim_thrust_n(tables.nominal_speed_mps, tables.coefficients)
+            - trim_thrust_n(blend.speed_mps, tables.coefficients),
+            tables.spec.cost.r[0],
+            tables.horizon_s,
+        )
+        detour = context.field if using_field else None
+        if detour is not None:
+            path = _world_path(cloud, est, times, current_ne_mps)
+            heading = est.psi_rad + cloud.pose[-1, 2, :]
+            field = field_cost(path[-1].T, heading, detour, config.field_weight, config.field_heading_weight)
         else:
-            vt = tables.straight_value
-            t_abs = np.concatenate([[0.0], times]) + est.t_s
-            along_ref = reference.along_at(t_abs)  # (S+1,)
-            n_s = len(t_abs)
-            z = leg_frame(pose[:, 0], pose[:, 1], pose[:, 2], reference.start_ne_m, reference.heading_rad, 0.0)
-            z = z.reshape(n_s, K, 3).transpose(0, 2, 1)  # (S+1, 3, K)
-            z[:, 1, :] -= along_ref[:, None]
-            J += running_state_cost(z, vt.weights, tw)
-            J += vt.discount_per_delta**segments * vt(z[-1].T)
+            running, terminal = _leg_terms(tables, est, reference, situation, blend, cloud, config, tw)
+            gamma_m = sv.discount_per_delta**tables.spec.horizon.segments
     else:
-        assert isinstance(reference, LoiterReference)
-        vt = tables.loiter_value
-        R0 = tables.spec.value.loiter.radius_m
-        z = loiter_frame(pose[:, 0], pose[:, 1], pose[:, 2], reference.center_ne_m, R0)
-        z = z.reshape(pose.shape[0], K, 2).transpose(0, 2, 1)  # (S+1, 2, K)
-        J += running_state_cost(z, vt.weights, tw)
-        J += vt.discount_per_delta**segments * vt(z[-1].T)
+        running, terminal = _loiter_terms(tables, est, reference, cloud, current_ne_mps, tw)
+        gamma_m = tables.loiter_value.discount_per_delta**tables.spec.horizon.segments
+    terminal = gamma_m * terminal
+
+    change = zeros
+    if previous_rudder_rad is not None and config.change_weight > 0.0:
+        change = command_change_penalty(
+            cloud.first_command[:, 1],
+            cloud.last_command[:, 1],
+            previous_rudder_rad,
+            _rudder_span(tables),
+            config.change_weight,
+        )
 
     feasible = np.ones(K, dtype=bool)
     margin = np.full(K, np.inf)
-    # obstacles no candidate can come within the penalty's reach of cost nothing: skip them
-    reach = tables.max_reach_m + config.obstacle_margin_m
-    obstacles = tuple(
-        o
-        for o in obstacles
-        if math.hypot(o.center_ne_m[0] - est.x_m, o.center_ne_m[1] - est.y_m) - o.radius_m - o.safety_m
-        < reach + 4.0 * abs(current_ne_mps[0]) + 4.0 * abs(current_ne_mps[1])
-    )
-    if obstacles:
-        centers = np.array([o.center_ne_m for o in obstacles])
-        radii = np.array([o.radius_m for o in obstacles])
-        safety = np.array([o.safety_m for o in obstacles])
-        clearance = obstacle_clearance_m(path, centers, radii)  # (M, K)
-        J += obstacle_penalty(clearance, safety, config.obstacle_margin_m, config.obstacle_weight)
+    obstacle = separation = cohesion = zeros
+    near = _near_obstacles(context.obstacles, est, tables.max_reach_m + config.obstacle_margin_m, current_ne_mps)
+    costs_path = _world_path(cloud, est, times, current_ne_mps) if near or context.neighbours else zeros[None, None]
+    if near:
+        centers = np.array([o.center_ne_m for o in near])
+        radii = np.array([o.radius_m for o in near])
+        safety = np.array([o.safety_m for o in near])
+        clearance = obstacle_clearance_m(costs_path, centers, radii)  # (M, K)
+        obstacle = obstacle_penalty(clearance, safety, config.obstacle_margin_m, config.obstacle_weight)
         margin = (clearance - safety[:, None]).min(axis=0)
         feasible &= margin >= 0.0
-    if neighbours:
-        nb = np.stack([n.positions_ne_m for n in neighbours])  # (N, S, 2)
-        sep = min_separation_m(path[1:], nb)
-        x = np.maximum(0.0, (config.separation_soft_m - sep) / (config.separation_soft_m - config.separation_min_m))
-        J += config.separation_weight * x * x
+    if context.neighbours:
+        nb = np.stack([n.positions_ne_m for n in context.neighbours])  # (N, S, 2)
+        sep = min_separation_m(costs_path[1:], nb)
+        separation = separation_penalty(
+            sep, config.separation_min_m, config.separation_soft_m, config.separation_weight
+        )
         margin = np.minimum(margin, sep - config.separation_min_m)
         feasible &= sep >= config.separation_min_m
-        with_offset = [n for n in neighbours if n.desired_offset_ne_m is not None]
+        with_offset = [n for n in context.neighbours if n.desired_offset_ne_m is not None]
         if with_offset:
             nb_end = np.array([n.positions_ne_m[-1] for n in with_offset])
             offsets = np.array([n.desired_offset_ne_m for n in with_offset], dtype=np.float64)
-            J += cohesion_penalty(path[-1], nb_end, offsets, config.cohesion_weight)
+            cohesion = cohesion_penalty(costs_path[-1], nb_end, offsets, config.cohesion_weight)
+    terms = CostTerms(running, terminal, control, change, obstacle, separation, cohesion, field)
+    J = terms.total()
     return CandidateCosts(
-        J=J, feasible=feasible & np.isfinite(J), margin_m=margin, path_ne_m=path, using_field=using_field
+        J=J,
+        terms=terms,
+        feasible=feasible & np.isfinite(J),
+        margin_m=margin,
+        cloud=cloud,
+        start=est,
+        current_ne_mps=current_ne_mps,
+        sample_times_s=times,
+        using_field=using_field,
+        speed=blend,
     )
+
+
+def _rudder_span(tables: LookupTables) -> float:
+    levels = tables.spec.controls.rudder_deg
+    return math.radians(levels[-1] - levels[0])
+
+
+def _leg_terms(
+    tables: LookupTables,
+    est: Estimate,
+    leg: LegReference,
+    situation: LegSituation,
+    blend: SpeedBlend,
+    cloud: BodyCloud,
+    config: MpcConfig,
+    tw: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Running and (undiscounted) terminal cost of every candidate on a leg."""
+    times = tables.sample_times_s
+    ch, sh = math.cos(leg.heading_rad), math.sin(leg.heading_rad)
+    dx, dy = est.x_m - leg.start_ne_m[0], est.y_m - leg.start_ne_m[1]
+    e0, along0 = -dx * sh + dy * ch, dx * ch + dy * sh  # lookup.frames.leg_frame, for one point
+    phi = float(wrap_pi(est.psi_rad - leg.heading_rad))
+    z = leg_errors(cloud.pose, e0, along0, phi, situation, times, leg.along_at(times + est.t_s))
+    start = np.array([e0, along0 - leg.along_at(est.t_s), float(wrap_pi(phi - situation.crab_rad))])
+    sv = tables.straight_values
+    running = running_state_cost(start, z, sv.weights, tw)
+    terminal = leg_terminal_cost(
+        z[-1],
+        cloud.velocity,
+        cloud.last_command,
+        sv,
+        blend,
+        straight_run_rpm(blend.speed_mps, tables.coefficients),
+        config.near_field_level,
+    )
+    return running, terminal
+
+
+def _loiter_terms(
+    tables: LookupTables,
+    est: Estimate,
+    loiter: LoiterReference,
+    cloud: BodyCloud,
+    current_ne_mps: tuple[float, float],
+    tw: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    vt = tables.loiter_value
+    R0 = tables.spec.value.loiter.radius_m
+    pose = place_cloud(cloud.pose, est.x_m, est.y_m, est.psi_rad, tables.sample_times_s, current_ne_mps)
+    S, _, K = pose.shape
+    z = loiter_frame(pose[:, 0], pose[:, 1], pose[:, 2], loiter.center_ne_m, R0).reshape(S, K, 2).transpose(0, 2, 1)
+    start = loiter_frame(est.x_m, est.y_m, est.psi_rad, loiter.center_ne_m, R0)[0]
+    running = running_state_cost(start, z, vt.weights, tw)
+    return running, loiter_terminal_cost(z[-1], vt)
 
 
 @dataclass(frozen=True)
@@ -234,22 +371,24 @@ class _Plan:
     n_feasible: int
     status: ControlStatus
     using_field: bool
+    speed_mps: float
+    speed_clamped: bool
 
 
 class AsMpc:
     """The attainable-set MPC of the paper: lookup, minimum, apply for Delta."""
 
-    name = "as_mpc"
+    name: ClassVar[ControllerName] = ControllerName.AS_MPC
     robust = False
-    default_config = MpcConfig()
 
-    def __init__(self, tables: LookupTables, config: MpcConfig | None = None) -> None:
+    def __init__(self, tables: LookupTables, config: MpcConfig | None = None, timer: Timer = time.perf_counter) -> None:
         self.tables = tables
-        self.config = config or self.default_config
+        self.config: MpcConfig = config if config is not None else getattr(DEFAULT_SETTINGS, self.name.value)
+        self.timer = timer
         self._plan: _Plan | None = None
-        k = tables.spec
-        self._rpm_span = max(k.controls.rpm) - min(k.controls.rpm)
-        self._rudder_span = math.radians(max(k.controls.rudder_deg) - min(k.controls.rudder_deg))
+        self._plan_times = np.concatenate([[0.0], tables.sample_times_s])
+        self.speed_clamps = 0
+        """Lookups whose reference speed was outside the tables' and was clamped."""
 
     def reset(self) -> None:
         self._plan = None
@@ -264,15 +403,8 @@ class AsMpc:
     def _tube(self, est: Estimate) -> tuple[bool, float, float]:
         return False, 0.0, 0.0
 
-    def step(
-        self,
-        est: Estimate,
-        reference: Reference,
-        obstacles: tuple[CircleObstacle, ...] = (),
-        neighbours: tuple[NeighbourPrediction, ...] = (),
-        field: TravelTimeField | None = None,
-    ) -> ControlDecision:
-        t_start = time.perf_counter()
+    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision:
+        t_start = self.timer()
         plan = self._plan
         if not est.is_finite():
             rpm, rud = (plan.rpm, plan.rudder_rad) if plan else (0.0, 0.0)
@@ -282,51 +414,47 @@ class AsMpc:
                 rud,
                 ControlStatus.BAD_INPUT,
                 False,
-                "",
-                compute_ms=(time.perf_counter() - t_start) * 1e3,
+                DecisionReason.HELD,
+                compute_ms=(self.timer() - t_start) * 1e3,
             )
-        reason = ""
+        reason = DecisionReason.HELD
         if plan is None:
-            reason = "first"
+            reason = DecisionReason.FIRST
         elif est.t_s - plan.t0_s >= (self.config.replan_period_s or self.tables.delta_s) - 1e-9:
-            reason = "period"
+            reason = DecisionReason.PERIOD
         deviation = radius = 0.0
-        if not reason:
+        if plan is not None and reason is DecisionReason.HELD:
             off, deviation, radius = self._tube(est)
             if off:
-                reason = "tube"
-        if reason:
-            plan = self._lookup(est, reference, obstacles, neighbours, field)
+                reason = DecisionReason.TUBE
+        if reason is not DecisionReason.HELD:
+            plan = self._lookup(est, reference, context)
             self._plan = plan
-        assert plan is not None
+        if plan is None:  # unreachable: a plan exists after the first lookup
+            raise RuntimeError("no plan after a lookup")
         return ControlDecision(
             t_s=est.t_s,
             rpm=plan.rpm,
             rudder_rad=plan.rudder_rad,
             status=plan.status,
-            relooked=bool(reason),
+            relooked=reason is not DecisionReason.HELD,
             reason=reason,
             chosen_index=plan.index,
             cost=plan.cost,
             cost_min=plan.cost_min,
             n_feasible=plan.n_feasible,
-            compute_ms=(time.perf_counter() - t_start) * 1e3,
+            compute_ms=(self.timer() - t_start) * 1e3,
             tube_deviation_m=deviation,
             tube_radius_m=radius,
             using_field=plan.using_field,
+            speed_mps=plan.speed_mps,
+            speed_clamped=plan.speed_clamped,
         )
 
-    def _lookup(
-        self,
-        est: Estimate,
-        reference: Reference,
-        obstacles: tuple[CircleObstacle, ...],
-        neighbours: tuple[NeighbourPrediction, ...],
-        field: TravelTimeField | None,
-    ) -> _Plan:
-        costs = evaluate_candidates(
-            self.tables, est, reference, self.config, self._current(est), obstacles, neighbours, field
-        )
+    def _lookup(self, est: Estimate, reference: Reference, context: ControlContext) -> _Plan:
+        previous = self._plan.rudder_rad if self._plan is not None else None
+        current = self._current(est)
+        costs = evaluate_candidates(self.tables, est, reference, self.config, current, context, previous)
         n_feasible = int(costs.feasible.sum())
         if n_feasible:
             k = self._choose(costs)
@@ -337,12 +465,15 @@ class AsMpc:
             k = int(order[0])
             status = ControlStatus.INFEASIBLE
             cost_min = math.nan
-        rpm, rudder = self.tables.first_command[k]
-        times = np.concatenate([[0.0], self.tables.sample_times_s])
+        rpm, rudder = costs.cloud.first_command[k]
+        times = self._plan_times
+        chosen = place_cloud(costs.cloud.pose[:, :, k : k + 1], est.x_m, est.y_m, est.psi_rad, times[1:], current)
+        clamped = costs.speed is not None and costs.speed.clamped
+        self.speed_clamps += clamped
         return _Plan(
             t0_s=est.t_s,
             index=k,
-            path_ne_m=costs.path_ne_m[:, :, k].copy(),
+            path_ne_m=np.concatenate([[[est.x_m, est.y_m]], chosen[:, :2, 0]]),
             times_s=times,
             rpm=float(rpm),
             rudder_rad=float(rudder),
@@ -351,17 +482,16 @@ class AsMpc:
             n_feasible=n_feasible,
             status=status,
             using_field=costs.using_field,
+            speed_mps=costs.speed.speed_mps if costs.speed is not None else math.nan,
+            speed_clamped=clamped,
         )
 
 
 class RasMpc(AsMpc):
     """Robust AS-MPC: relaxed choice, tube-triggered relookup, current in the table translation."""
 
-    name = "ras_mpc"
+    name: ClassVar[ControllerName] = ControllerName.RAS_MPC
     robust = True
-    # Re-planning every 0.5 s besides on tube exit: in `rasauv bench control` this
-    # halves the effort and lowers J against re-planning every Delta only.
-    default_config = MpcConfig(replan_period_s=0.5)
 
     def _current(self, est: Estimate) -> tuple[float, float]:
         return est.current_ne_mps
@@ -369,22 +499,23 @@ class RasMpc(AsMpc):
     def _choose(self, costs: CandidateCosts) -> int:
         J = np.where(costs.feasible, costs.J, np.inf)
         j_star = float(J.min())
-        acceptable = j_star + self.config.relax_rho * abs(j_star) >= J
         plan = self._plan
         if plan is None:
             return int(np.argmin(J))
-        first = self.tables.first_command
-        dist = ((first[:, 0] - plan.rpm) / self._rpm_span) ** 2 + (
-            (first[:, 1] - plan.rudder_rad) / self._rudder_span
+        acceptable = np.flatnonzero(j_star + max(self.config.relax_rho * abs(j_star), self.config.relax_floor) >= J)
+        first = costs.cloud.first_command[acceptable]
+        k = self.tables.coefficients
+        dist = ((first[:, 0] - plan.rpm) / (k.rpm_max - k.rpm_min)) ** 2 + (
+            (first[:, 1] - plan.rudder_rad) / _rudder_span(self.tables)
         ) ** 2
         # nearest previous command among the acceptable; ties go to the lower cost
-        score = np.where(acceptable, dist, np.inf)
-        nearest = np.flatnonzero(score <= score.min())
+        nearest = acceptable[dist <= dist.min()]
         return int(nearest[np.argmin(J[nearest])])
 
     def _tube(self, est: Estimate) -> tuple[bool, float, float]:
         plan = self._plan
-        assert plan is not None
+        if plan is None:
+            return False, 0.0, 0.0
         dt = est.t_s - plan.t0_s
         ex = float(np.interp(dt, plan.times_s, plan.path_ne_m[:, 0]))
         ey = float(np.interp(dt, plan.times_s, plan.path_ne_m[:, 1]))

@@ -1,9 +1,10 @@
 """What the controller takes and what it gives: small frozen records, SI units.
 
 The references are geometric (a leg with a reference point moving along it,
-or a loiter circle); the formation layer (a later issue) produces them for
-each vehicle's slot, so the controller knows nothing of formations beyond
-the neighbours' predicted positions it keeps clear of.
+or a loiter circle); the formation layer produces them for each vehicle's
+slot, so the controller knows nothing of formations beyond what
+:class:`ControlContext` carries: the obstacles it keeps clear of, the
+neighbours' predicted positions and, when a leg is blocked, the detour field.
 """
 
 from __future__ import annotations
@@ -16,52 +17,30 @@ from typing import overload
 import numpy as np
 from numpy.typing import NDArray
 
+from autonomy.lookup.obstacle_field import TravelTimeField
+from autonomy.records import CircleObstacle, NeighbourPrediction
+
 __all__ = [
-    "CircleObstacle",
+    "NO_CONTEXT",
+    "ControlContext",
     "ControlDecision",
     "ControlStatus",
-    "Estimate",
+    "ControllerName",
+    "DecisionReason",
     "LegReference",
     "LoiterReference",
-    "NeighbourPrediction",
     "Reference",
 ]
 
 
-@dataclass(frozen=True)
-class Estimate:
-    """The state the controller acts on (from the EKF, or the truth in benchmarks).
+class ControllerName(StrEnum):
+    """The controllers a configuration can name."""
 
-    Velocities are water-relative; ``rudder_rad`` is the actual rudder angle
-    (the board reports it); ``position_std_m`` is the 1-sigma horizontal
-    position uncertainty, which widens the RAS-MPC tube.
-    """
-
-    t_s: float
-    x_m: float
-    y_m: float
-    psi_rad: float
-    u_mps: float
-    v_mps: float
-    r_radps: float
-    rudder_rad: float = 0.0
-    current_ne_mps: tuple[float, float] = (0.0, 0.0)
-    position_std_m: float = 0.0
-
-    def is_finite(self) -> bool:
-        values = (
-            self.t_s,
-            self.x_m,
-            self.y_m,
-            self.psi_rad,
-            self.u_mps,
-            self.v_mps,
-            self.r_radps,
-            self.rudder_rad,
-            *self.current_ne_mps,
-            self.position_std_m,
-        )
-        return all(math.isfinite(v) for v in values)
+    RAS_MPC = "ras_mpc"
+    AS_MPC = "as_mpc"
+    LOS_PID = "los_pid"
+    NMPC = "nmpc"
+    NMPC_LONG = "nmpc_long"
 
 
 @dataclass(frozen=True)
@@ -69,8 +48,9 @@ class LegReference:
     """Track the straight leg from ``start_ne_m`` to ``end_ne_m``.
 
     The reference point is ``along_m`` along the leg at time ``t_s`` and moves
-    at ``speed_mps``; a formation slot is the same leg shifted by its offset
-    (the formation layer does that), so this is all the controller needs.
+    at ``speed_mps`` over ground; a formation slot is the same leg shifted by
+    its offset (the formation layer does that), so this is all the controller
+    needs.
     """
 
     start_ne_m: tuple[float, float]
@@ -107,28 +87,22 @@ Reference = LegReference | LoiterReference
 
 
 @dataclass(frozen=True)
-class CircleObstacle:
-    """An obstacle as the autonomy models it: a circle, kept ``safety_m`` (d_s) clear of."""
+class ControlContext:
+    """What a controller sees beside the estimate and the reference.
 
-    center_ne_m: tuple[float, float]
-    radius_m: float
-    safety_m: float
-
-
-@dataclass(frozen=True)
-class NeighbourPrediction:
-    """A neighbour's predicted positions at the controller's sample times.
-
-    positions_ne_m: (S, 2) at ``t0_s + sample_times`` of the tables; the
-    formation layer dead-reckons them from acoustic reports.
-    ``desired_offset_ne_m`` is where this vehicle should be relative to the
-    neighbour in the current pattern (None: separation only).
+    obstacles: the characterised obstacles (circles with their d_s);
+    neighbours: the other vehicles' predicted positions; field: the
+    fast-marching detour field the mission layer computes when an obstacle
+    blocks the leg (None: follow the leg's value function).
     """
 
-    vehicle_id: int
-    t0_s: float
-    positions_ne_m: NDArray[np.float64]
-    desired_offset_ne_m: tuple[float, float] | None = None
+    obstacles: tuple[CircleObstacle, ...] = ()
+    neighbours: tuple[NeighbourPrediction, ...] = ()
+    field: TravelTimeField | None = None
+
+
+NO_CONTEXT = ControlContext()
+"""Open water, alone."""
 
 
 class ControlStatus(StrEnum):
@@ -137,16 +111,31 @@ class ControlStatus(StrEnum):
     BAD_INPUT = "bad_input"  # non-finite estimate: previous command held
 
 
+class DecisionReason(StrEnum):
+    """Why a step ran the lookup (or the solve), or HELD when it kept the plan."""
+
+    HELD = "held"
+    FIRST = "first"
+    PERIOD = "period"
+    TUBE = "tube"
+
+
 @dataclass(frozen=True)
 class ControlDecision:
-    """A controller step's command and what a log and a person need to see of it."""
+    """A controller step's command and what a log and a person need to see of it.
+
+    ``speed_mps`` is the reference speed the controller served (water-relative,
+    after the clamp to the speeds its tables cover); ``speed_clamped`` says the
+    reference asked for a speed outside them.  ``compute_ms`` comes from the
+    controller's injected timer.
+    """
 
     t_s: float
     rpm: float
     rudder_rad: float
     status: ControlStatus
     relooked: bool  # this step ran the lookup (or the solve)
-    reason: str  # why it relooked: "period", "tube", "first", "" (held)
+    reason: DecisionReason
     chosen_index: int = -1
     cost: float = math.nan  # J of the applied candidate
     cost_min: float = math.nan  # J*
@@ -155,3 +144,5 @@ class ControlDecision:
     tube_deviation_m: float = 0.0
     tube_radius_m: float = 0.0
     using_field: bool = False
+    speed_mps: float = math.nan
+    speed_clamped: bool = False

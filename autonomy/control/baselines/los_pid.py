@@ -18,48 +18,37 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from typing import ClassVar
 
+from autonomy.control.config import DEFAULT_SETTINGS, LosPidConfig
 from autonomy.control.types import (
-    CircleObstacle,
+    NO_CONTEXT,
+    ControlContext,
     ControlDecision,
+    ControllerName,
     ControlStatus,
-    Estimate,
+    DecisionReason,
     LegReference,
-    LoiterReference,
-    NeighbourPrediction,
     Reference,
 )
-from autonomy.lookup.attainable import straight_run_rpm
 from autonomy.lookup.frames import leg_frame
-from autonomy.lookup.obstacle_field import TravelTimeField
-from vehicle_model import ModelCoefficients
+from autonomy.records import Estimate
+from vehicle_model import ModelCoefficients, straight_run_rpm
 from vehicle_model.angles import wrap_pi
 
 __all__ = ["LosPid", "LosPidConfig"]
 
 
-@dataclass(frozen=True)
-class LosPidConfig:
-    lookahead_m: float = 20.0
-    heading_kp: float = 1.0  # rad rudder per rad heading error
-    heading_ki: float = 0.02  # per s
-    heading_kd: float = 2.0  # rad rudder per rad/s yaw rate
-    speed_kp: float = 400.0  # rpm per m/s
-    speed_ki: float = 40.0  # rpm per m
-    along_gain_per_s: float = 0.05  # m/s of speed correction per m of along-track error
-    speed_min_mps: float = 0.7
-    speed_max_mps: float = 2.3
-    loiter_radius_m: float = 25.0
-    loiter_speed_mps: float = 1.5
-
-
 class LosPid:
-    name = "los_pid"
+    name: ClassVar[ControllerName] = ControllerName.LOS_PID
 
-    def __init__(self, k: ModelCoefficients, config: LosPidConfig | None = None) -> None:
+    def __init__(
+        self, k: ModelCoefficients, config: LosPidConfig | None = None, timer: Callable[[], float] = time.perf_counter
+    ) -> None:
         self.k = k
-        self.config = config or LosPidConfig()
+        self.config = config if config is not None else DEFAULT_SETTINGS.los_pid
+        self.timer = timer
         self._t: float | None = None
         self._i_heading = 0.0
         self._i_speed = 0.0
@@ -81,23 +70,15 @@ class LosPid:
                 reference.along_at(est.t_s),
             )[0]
             return reference.heading_rad + math.atan2(-e, c.lookahead_m), s
-        assert isinstance(reference, LoiterReference)
         dx, dy = est.x_m - reference.center_ne_m[0], est.y_m - reference.center_ne_m[1]
         theta = math.atan2(dy, dx)
         e = math.hypot(dx, dy) - c.loiter_radius_m  # outside the circle is "starboard" of a clockwise loop
         return theta + math.pi / 2 + math.atan2(-e, c.lookahead_m), 0.0
 
-    def step(
-        self,
-        est: Estimate,
-        reference: Reference,
-        obstacles: tuple[CircleObstacle, ...] = (),
-        neighbours: tuple[NeighbourPrediction, ...] = (),
-        field: TravelTimeField | None = None,
-    ) -> ControlDecision:
-        t0 = time.perf_counter()
+    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision:
+        t0 = self.timer()
         if not est.is_finite():
-            return ControlDecision(est.t_s, *self._last, ControlStatus.BAD_INPUT, False, "")
+            return ControlDecision(est.t_s, *self._last, ControlStatus.BAD_INPUT, False, DecisionReason.HELD)
         c, k = self.config, self.k
         dt = 0.0 if self._t is None else max(est.t_s - self._t, 0.0)
         self._t = est.t_s
@@ -121,6 +102,7 @@ class LosPid:
             rudder,
             ControlStatus.OK,
             True,
-            "period",
-            compute_ms=(time.perf_counter() - t0) * 1e3,
+            DecisionReason.PERIOD,
+            compute_ms=(self.timer() - t0) * 1e3,
+            speed_mps=speed,
         )
