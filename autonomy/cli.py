@@ -114,8 +114,9 @@ def _table_info(m: dict[str, Any], directory: str) -> dict[str, object]:
         "build_seconds": m["build_seconds"],
         "proposition2_measured": m["proposition2"]["measured_max"],
         "proposition2_bound": m["proposition2"]["bound"],
-        "straight_value_iterations": vi["straight"]["iterations"],
-        "straight_value_residual": vi["straight"]["relative_residual"],
+        "straight_value_speeds_mps": [float(v) for v in vi["straight"]],
+        "straight_value_iterations": max(f["iterations"] for f in vi["straight"].values()),
+        "straight_value_residual": max(f["relative_residual"] for f in vi["straight"].values()),
         "loiter_value_iterations": vi["loiter"]["iterations"],
         "loiter_value_residual": vi["loiter"]["relative_residual"],
         "bin_interpolation_rms_m": m["bin_interpolation"]["end_position_error_m_rms"],
@@ -165,6 +166,7 @@ def _cmd_bench_control(args: argparse.Namespace) -> int:
         quick=args.quick,
         cases=args.case,
         controllers=args.controller,
+        estimator=args.estimator,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     if args.json_file:
@@ -227,20 +229,24 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--json", dest="json_file", metavar="FILE", help="also write the figures as JSON")
     bt.set_defaults(func=_cmd_bench_tables)
 
-    bc = bsub.add_parser("control", help="AS-MPC, RAS-MPC, NMPC and LOS+PID flown side by side")
+    from autonomy.bench.control import CASES, ESTIMATORS
+    from autonomy.control import CONTROLLERS
+
+    bc = bsub.add_parser("control", help="RAS-MPC, AS-MPC, both NMPCs and LOS+PID flown side by side")
     bc.add_argument("--quick", action="store_true", help="short legs, for a smoke test")
     bc.add_argument("--json", dest="json_file", metavar="FILE", help="also write the figures as JSON")
-    bc.add_argument(
-        "--case",
-        action="append",
-        choices=["straight", "turns", "current", "obstacle"],
-        help="only this case (repeatable; default all)",
-    )
+    bc.add_argument("--case", action="append", choices=list(CASES), help="only this case (repeatable; default all)")
     bc.add_argument(
         "--controller",
         action="append",
-        choices=["as_mpc", "ras_mpc", "nmpc", "los_pid"],
-        help="only this controller (repeatable; default all)",
+        choices=[c.value for c in CONTROLLERS],
+        help="only this controller (repeatable; default all; the NMPCs fly the first four cases unless named)",
+    )
+    bc.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default="truth",
+        help="what the controllers act on: the true state or the navigation EKF's estimate (default truth)",
     )
     bc.set_defaults(func=_cmd_bench_control)
 
