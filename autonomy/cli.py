@@ -167,6 +167,7 @@ def _cmd_bench_control(args: argparse.Namespace) -> int:
         cases=args.case,
         controllers=args.controller,
         estimator=args.estimator,
+        seeds=args.seeds,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     if args.json_file:
@@ -247,6 +248,12 @@ def _parser() -> argparse.ArgumentParser:
         choices=ESTIMATORS,
         default="truth",
         help="what the controllers act on: the true state or the navigation EKF's estimate (default truth)",
+    )
+    bc.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="fly each case with this many emulator seeds and report the means (default 1)",
     )
     bc.set_defaults(func=_cmd_bench_control)
 

@@ -511,3 +511,10 @@ def test_an_unknown_controller_name_is_refused_with_the_choices(tables: LookupTa
 def test_los_pid_config_is_validated(k: ModelCoefficients) -> None:
     with pytest.raises(ConfigError, match=r"LosPidConfig: invalid settings\n  \[lookahead_m\]"):
         LosPid(k, LosPidConfig(lookahead_m=0.0))
+
+
+def test_the_shipped_controller_file_holds_the_defaults() -> None:
+    from autonomy.control import DEFAULT_SETTINGS
+
+    shipped = Path(__file__).resolve().parents[1] / "config" / "controllers.toml"
+    assert load_controller_settings(shipped) == DEFAULT_SETTINGS

@@ -78,6 +78,7 @@ __all__ = [
     "ESTIMATORS",
     "BenchCase",
     "FlightRecord",
+    "flight_metrics",
     "fly",
     "format_control_bench",
     "run_control_bench",
@@ -265,6 +266,7 @@ def fly(
     field_leg: int | None = None
     last = case.waypoints[-1]
     finish = None
+    clamps_before = getattr(controller, "speed_clamps", 0)
     for i in range(n):
         t = round(i * UPDATE_DT_S, 9)
         est_source.process(emu.advance_to(t))
@@ -295,7 +297,7 @@ def fly(
         np.array(commands).T,
         np.array(step_ms),
         len(times),
-        getattr(controller, "speed_clamps", 0),
+        getattr(controller, "speed_clamps", 0) - clamps_before,
         finish,
     )
 
@@ -308,7 +310,8 @@ def _percentile(x: NDArray[np.float64], q: float) -> float | None:
     return float(np.percentile(x, q)) if x.size else None
 
 
-def _metrics(case: BenchCase, rec: FlightRecord, tables: LookupTables, k: ModelCoefficients) -> dict[str, Any]:
+def flight_metrics(case: BenchCase, rec: FlightRecord, tables: LookupTables, k: ModelCoefficients) -> dict[str, Any]:
+    """The benchmark's figures of one flight (see the module docstring); None where one cannot be computed."""
     path = Path(case.waypoints)
     spec = tables.spec
     q_along, q_cross, q_heading = spec.cost.q
@@ -384,13 +387,28 @@ def _settings(quick: bool) -> ControllerSettings:
     )
 
 
+def _mean_figures(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The figures of several seeds: the mean of each (None if any run has none), and the per-seed cross-tracks."""
+    out: dict[str, Any] = {}
+    for key in runs[0]:
+        values = [r[key] for r in runs]
+        out[key] = None if any(v is None for v in values) else float(np.mean(values))
+    out["cross_track_rms_m_seeds"] = [r["cross_track_rms_m"] for r in runs]
+    return out
+
+
 def run_control_bench(
     quick: bool = False,
     cases: list[str] | None = None,
     controllers: list[str] | None = None,
     estimator: str = "truth",
     progress: Callable[[str], None] | None = None,
+    seeds: int = 1,
 ) -> dict[str, Any]:
+    """Fly the cases; with ``seeds`` > 1 each flight is repeated with the emulator's seeds 1..n
+    (its sensor noise: what the EKF's drift depends on) and the figures are their means."""
+    if seeds < 1:
+        raise ConfigError(f"bench control: seeds must be >= 1, got {seeds}")
     tables = ensure_tables()
     params = load_vehicle_params(tables.spec.vehicle_path)
     k = params.coefficients
@@ -401,6 +419,7 @@ def run_control_bench(
         "ratios": {},
         "quick": quick,
         "estimator": estimator,
+        "seeds": seeds,
         "plant_dt_s": PLANT_DT_S,
         "update_hz": 1.0 / UPDATE_DT_S,
     }
@@ -415,8 +434,11 @@ def run_control_bench(
                 progress(f"{name:<12} {cname:<9} skipped: {exc}")
             continue
         t0 = time.perf_counter()
-        rec = fly(case, ctl, params, estimator)
-        res[cname] = _metrics(case, rec, tables, k)
+        runs = []
+        for seed in range(1, seeds + 1):
+            ctl.reset()
+            runs.append(flight_metrics(case, fly(case, ctl, params, estimator, seed), tables, k))
+        res[cname] = runs[0] if seeds == 1 else _mean_figures(runs)
         if progress:
             progress(f"{name:<12} {cname:<9} {time.perf_counter() - t0:6.1f} s wall")
     for name, res in out["cases"].items():

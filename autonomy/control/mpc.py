@@ -427,11 +427,9 @@ class AsMpc:
             off, deviation, radius = self._tube(est)
             if off:
                 reason = DecisionReason.TUBE
-        if reason is not DecisionReason.HELD:
+        if reason is not DecisionReason.HELD or plan is None:  # (no plan: reason is FIRST)
             plan = self._lookup(est, reference, context)
             self._plan = plan
-        if plan is None:  # unreachable: a plan exists after the first lookup
-            raise RuntimeError("no plan after a lookup")
         return ControlDecision(
             t_s=est.t_s,
             rpm=plan.rpm,

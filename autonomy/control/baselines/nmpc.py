@@ -420,6 +420,9 @@ class Nmpc:
             "ipopt.max_iter": self.config.max_iterations,
             "ipopt.tol": 1e-4,
             "ipopt.acceptable_tol": 1e-3,
+            # IPOPT's line search tries steps that overflow the RK4 chain and backs off from
+            # them; CasADi would print a warning for every such trial (hundreds per run)
+            "show_eval_warnings": False,
         }
         if self.config.terminal == "value":
             # V is piecewise linear: its exact Hessian is zero inside the cells and undefined on
