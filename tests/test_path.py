@@ -23,6 +23,8 @@ def test_the_reference_point_moves_at_the_schedule_speed_and_steps_with_it() -> 
     assert s.distance_at(300.0) == pytest.approx(300.0 + 110.0)
     assert s.distance_at(500.0) == pytest.approx(300.0 + 220.0 + 190.0)
     assert (s.speed_at(199.0), s.speed_at(200.0), s.speed_at(450.0)) == (1.5, 1.1, 1.9)
+    assert s.time_at_distance(300.0 + 220.0 + 190.0) == pytest.approx(500.0)
+    assert SpeedSchedule(((0.0, 1.0), (10.0, 0.0))).time_at_distance(20.0) == math.inf
 
 
 def test_a_schedule_with_times_out_of_order_is_refused() -> None:

@@ -63,6 +63,7 @@ from vehicle_model import (
     EmulatedVehicle,
     EmulatorConfig,
     ModelCoefficients,
+    SensorFrame,
     VehicleParams,
     VehicleState,
     World,
@@ -110,15 +111,7 @@ class BenchCase:
 
 def _duration_s(case: BenchCase, length_m: float) -> float:
     """When the reference point reaches the end, plus the margin."""
-    t, covered = 0.0, 0.0
-    steps = case.schedule.steps
-    for i, (t0, v) in enumerate(steps):
-        end = steps[i + 1][0] if i + 1 < len(steps) else math.inf
-        if v > 0 and covered + v * (end - t0) >= length_m:
-            return t0 + (length_m - covered) / v + case.timeout_margin_s
-        covered += v * (end - t0) if math.isfinite(end) else 0.0
-        t = end
-    return t + case.timeout_margin_s
+    return case.schedule.time_at_distance(length_m) + case.timeout_margin_s
 
 
 def _cases(scale: float) -> dict[str, BenchCase]:
@@ -209,7 +202,7 @@ class _Truth:
     def __init__(self, emu: EmulatedVehicle, current_ne_mps: tuple[float, float]) -> None:
         self.emu, self.current = emu, current_ne_mps
 
-    def process(self, frames: Sequence[object]) -> None:
+    def process(self, frames: Sequence[SensorFrame]) -> None:
         pass
 
     def estimate(self) -> Estimate:
@@ -227,9 +220,9 @@ class _Ekf:
         s = emu.state
         self.ekf.initialise(0.0, s.x_m, s.y_m, s.psi_rad, s.u_mps)
 
-    def process(self, frames: Sequence[object]) -> None:
+    def process(self, frames: Sequence[SensorFrame]) -> None:
         for f in frames:
-            self.ekf.process(f)  # type: ignore[arg-type]
+            self.ekf.process(f)
 
     def estimate(self) -> Estimate:
         return self.ekf.estimate()

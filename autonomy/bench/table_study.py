@@ -36,6 +36,9 @@ VARIANTS: dict[str, list[tuple[str, str]]] = {
     "Delta 1 s": [(r"delta_s = 2\.0", "delta_s = 1.0")],
     "Delta 3 s": [(r"delta_s = 2\.0", "delta_s = 3.0")],
     "m 1 (one segment)": [(r"segments = 2", "segments = 1")],
+    "second segment may change speed": [
+        (r"later_rpm_factor = \[1\.0\]", "later_rpm_factor = [0.5, 0.9, 1.0, 1.1, 1.5]")
+    ],
     "rudder in 4.5 deg steps": [(_RUDDER, "rudder_deg = [-13.6, -9.0, -4.5, 0.0, 4.5, 9.0, 13.6]")],
     "9 rudder levels": [(_RUDDER, "rudder_deg = [-13.6, -9.0, -4.5, -1.5, 0.0, 1.5, 4.5, 9.0, 13.6]")],
     "yaw-rate bins every 0.2 rad/s": [(_YAW, "r_radps = [-0.4, -0.2, 0.0, 0.2, 0.4]")],

@@ -109,33 +109,17 @@ class CostTerms:
     field: NDArray[np.float64]
 
     def total(self) -> NDArray[np.float64]:
-        terms = (
-            self.running,
-            self.terminal,
-            self.change,
-            self.obstacle,
-            self.separation,
-            self.cohesion,
-            self.field,
+        out: NDArray[np.float64] = (
+            self.running
+            + self.terminal
+            + self.control
+            + self.change
+            + self.obstacle
+            + self.separation
+            + self.cohesion
+            + self.field
         )
-        out = self.control.copy()
-        for term in terms:
-            if term is not _ZEROS.get(term.shape[0]):  # the shared zeros of a term that does not apply
-                out += term
         return out
-
-
-_ZEROS: dict[int, NDArray[np.float64]] = {}
-
-
-def _zeros(n: int) -> NDArray[np.float64]:
-    """One read-only zero array per size, standing for every term that does not apply."""
-    z = _ZEROS.get(n)
-    if z is None:
-        z = np.zeros(n)
-        z.flags.writeable = False
-        _ZEROS[n] = z
-    return z
 
 
 @dataclass(frozen=True)
@@ -186,10 +170,14 @@ def leg_blocked(est: Estimate, leg: LegReference, obstacles: tuple[CircleObstacl
 
 
 def _near_obstacles(
-    obstacles: tuple[CircleObstacle, ...], est: Estimate, reach_m: float, current_ne_mps: tuple[float, float]
+    obstacles: tuple[CircleObstacle, ...],
+    est: Estimate,
+    reach_m: float,
+    current_ne_mps: tuple[float, float],
+    horizon_s: float,
 ) -> tuple[CircleObstacle, ...]:
     """The obstacles some candidate can come within the penalty's reach of; the others cost nothing."""
-    drift = 4.0 * (abs(current_ne_mps[0]) + abs(current_ne_mps[1]))
+    drift = horizon_s * (abs(current_ne_mps[0]) + abs(current_ne_mps[1]))
     return tuple(
         o
         for o in obstacles
@@ -217,7 +205,7 @@ def evaluate_candidates(
     times = tables.sample_times_s
     K = cloud.pose.shape[2]
     tw = trapezoid_weights(times)
-    zeros = _zeros(K)
+    zeros = np.zeros(K)  # every term that does not apply
     running = terminal = field = zeros
     control = cloud.control_cost
     gamma_m = 1.0
@@ -264,7 +252,8 @@ def evaluate_candidates(
     feasible = np.ones(K, dtype=bool)
     margin = np.full(K, np.inf)
     obstacle = separation = cohesion = zeros
-    near = _near_obstacles(context.obstacles, est, tables.max_reach_m + config.obstacle_margin_m, current_ne_mps)
+    reach = tables.max_reach_m + config.obstacle_margin_m
+    near = _near_obstacles(context.obstacles, est, reach, current_ne_mps, tables.horizon_s)
     costs_path = _world_path(cloud, est, times, current_ne_mps) if near or context.neighbours else zeros[None, None]
     if near:
         centers = np.array([o.center_ne_m for o in near])

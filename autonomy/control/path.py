@@ -86,6 +86,16 @@ class SpeedSchedule:
                 speed = v
         return speed
 
+    def time_at_distance(self, distance_m: float) -> float:
+        """When the reference point has covered ``distance_m`` (inf if the schedule stops short of it)."""
+        covered = 0.0
+        for i, (t, v) in enumerate(self.steps):
+            end = self.steps[i + 1][0] if i + 1 < len(self.steps) else math.inf
+            if v > 0.0 and covered + v * (end - t) >= distance_m:
+                return t + (distance_m - covered) / v
+            covered += v * (end - t) if math.isfinite(end) else 0.0
+        return math.inf
+
     def distance_at(self, t_s: float) -> float:
         """Metres the reference point has covered by ``t_s`` (zero before the first step)."""
         d = 0.0
@@ -191,14 +201,18 @@ class Path:
         lo, hi = self.leg_window(i)
 
         def project(s: float) -> float:
-            p = self.point_at(s)
-            return float((p[0] - self._w[i, 0]) * self._dirs[i, 0] + (p[1] - self._w[i, 1]) * self._dirs[i, 1])
+            return self.along_leg_m(i, *self.point_at(s))
 
         if sigma_m < lo:
             return project(lo) - (lo - sigma_m)
         if sigma_m > hi:
             return project(hi) + (sigma_m - hi)
         return project(sigma_m)
+
+    def along_leg_m(self, i: int, x_m: float, y_m: float) -> float:
+        """A point's coordinate along leg i's line (m from its start)."""
+        d = self._dirs[i]
+        return float((x_m - self._w[i, 0]) * d[0] + (y_m - self._w[i, 1]) * d[1])
 
     def leg(self, i: int, along_m: float, t_s: float, speed_mps: float) -> LegReference:
         a, b = self.waypoints_ne_m[i], self.waypoints_ne_m[i + 1]
@@ -259,8 +273,7 @@ class PathFollower:
         p = self.path
         while self.leg_index < p.n_legs - 1:
             i = self.leg_index
-            d = p._dirs[i]
-            along = (x_m - p._w[i, 0]) * d[0] + (y_m - p._w[i, 1]) * d[1]
+            along = p.along_leg_m(i, x_m, y_m)
             if along < p.leg_length_m(i) - p.lead_m(i) - max(speed_mps, 0.0) * self.turn_in_s:
                 break
             self.leg_index += 1

@@ -16,9 +16,10 @@ the water-relative equations do not see a uniform current, so online the
 table is rotated by psi, translated to (x, y) and drifted by the current
 times the elapsed time (:mod:`autonomy.lookup.transform`).
 
-Sequences are ordered first-control-major: sequence k applies
-``controls[k // n**(m-1)]`` first.  Branches share their first segments, so
-the build integrates n + n^2 + ... segment-trajectories, not m n^m.
+Sequences are ordered first-control-major: with n_1 first and n_2 later
+controls per segment, sequence k applies ``first[k // n_2**(m-1)]`` first.
+Branches share their first segments, so the build integrates
+n_1 + n_1 n_2 + ... segment-trajectories, not m n_1 n_2^(m-1).
 
 The propeller starts at the rate that holds the bin's surge speed on a
 straight course (the actual rpm is not a bin axis: the 0.5 s propeller lag is
@@ -40,7 +41,6 @@ __all__ = [
     "bin_initial_state",
     "build_bin",
     "control_cost_rate",
-    "first_control_index",
     "sideslip_mps",
     "steady_turn_sideslip_per_yaw_rate_m",
 ]
@@ -70,12 +70,6 @@ def steady_turn_sideslip_per_yaw_rate_m(k: ModelCoefficients, speed_mps: float) 
     """a = -v / r of the steady full-rudder turn at the straight-run rate of ``speed_mps`` (m)."""
     turn = steady_turn(k, straight_run_rpm(speed_mps, k), k.rudder_max_rad)
     return -turn.v_mps / turn.r_radps
-
-
-def first_control_index(n_controls: int, segments: int) -> NDArray[np.intp]:
-    """For each sequence, the index in Omega_eps of the control applied first."""
-    index: NDArray[np.intp] = np.arange(n_controls**segments) // n_controls ** (segments - 1)
-    return index
 
 
 def control_cost_rate(
@@ -114,7 +108,7 @@ class BinTrajectories:
 
 def build_bin(
     x0: NDArray[np.float64],
-    controls: NDArray[np.float64],
+    controls: NDArray[np.float64] | list[NDArray[np.float64]],
     segments: int,
     steps_per_segment: int,
     samples_per_segment: int,
@@ -123,17 +117,21 @@ def build_bin(
     tau_trim_n: float,
     r_weights: tuple[float, float],
 ) -> BinTrajectories:
-    """Integrate every control sequence from x0 (8,); controls is (n, 2) (rpm, rudder_rad)."""
-    n = len(controls)
+    """Integrate every control sequence from x0 (8,).
+
+    controls: (n, 2) (rpm, rudder_rad) for every segment, or one such grid per segment.
+    """
+    grids = controls if isinstance(controls, list) else [controls] * segments
     every = steps_per_segment // samples_per_segment
     states = x0.reshape(8, 1)
     cost = np.zeros(1)
     thrust = np.zeros(1)
     kept: list[NDArray[np.float64]] = []  # per segment, (samples_per_segment, 8, branches)
-    for _ in range(segments):
+    for grid in grids[:segments]:
+        n = len(grid)
         branches = states.shape[1]
         start = np.repeat(states, n, axis=1)
-        cmd = np.tile(controls.T, (1, branches))
+        cmd = np.tile(grid.T, (1, branches))
         traj = integrate(start, cmd, steps_per_segment, dt_s, k, sample_every=1)
         rate = control_cost_rate(np.concatenate([start[None], traj.samples]), k, tau_trim_n, r_weights)
         cost = np.repeat(cost, n) + dt_s * (0.5 * (rate[0] + rate[-1]) + rate[1:-1].sum(axis=0))

@@ -76,7 +76,7 @@ def _bin_job(args: tuple[str, float, list[tuple[float, ...]]]) -> list[tuple[NDA
         )
         b = build_bin(
             x0,
-            spec.absolute_controls(base, k),
+            [spec.absolute_controls(base, k, g) for g in spec.segment_grids()],
             h.segments,
             h.steps_per_segment,
             h.samples_per_segment,
@@ -234,11 +234,12 @@ def build_tables(
         bar.update(1)
         h = spec.horizon
         n_c = len(spec.control_grid)
-        sequences = np.array(list(itertools.product(range(n_c), repeat=h.segments)), dtype=np.int32)
+        sequences = np.array(list(itertools.product(*(range(len(g)) for g in spec.segment_grids()))), dtype=np.int32)
         per_seg = np.arange(1, h.samples_per_segment + 1) * (h.delta_s / h.samples_per_segment)
         sample_times = np.concatenate([i * h.delta_s + per_seg for i in range(h.segments)])
         arrays: dict[str, NDArray[Any]] = {
             "controls": spec.control_grid,
+            "later_controls": spec.later_control_grid,
             "sequences": sequences,
             "sample_times": sample_times,
             "pose": pose,
@@ -316,9 +317,9 @@ def _bin_interpolation_check(
         table_end = np.tensordot(simplex.weight, pose[simplex.flat_index, -1], axes=1)  # (3, K)
         x0 = bin_initial_state(q[0], q[1], q[2], q[3], k, float(arrays["sideslip_per_yaw_rate"][0]))
         x = np.repeat(x0[:, None], len(seq), axis=1)
-        controls = spec.absolute_controls(float(simplex.weight @ rpm_base[simplex.flat_index]), k)  # as online
-        for j in range(h.segments):
-            x = integrate(x, controls[seq[:, j]].T, h.steps_per_segment, h.dt_s, k).final
+        base = float(simplex.weight @ rpm_base[simplex.flat_index])  # as online
+        for j, grid in enumerate(spec.segment_grids()):
+            x = integrate(x, spec.absolute_controls(base, k, grid)[seq[:, j]].T, h.steps_per_segment, h.dt_s, k).final
         pos_err.append(np.hypot(table_end[0] - x[0], table_end[1] - x[1]))
         head_err.append(np.abs(table_end[2] - x[2]))
     pe, he = np.concatenate(pos_err), np.concatenate(head_err)

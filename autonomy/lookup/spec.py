@@ -59,17 +59,19 @@ class Controls(_Section):
     rpm_factor: Levels
     rudder_deg: Levels
     min_base_speed_mps: Positive = 0.5
+    later_rpm_factor: Levels | None = None
+    later_rudder_deg: Levels | None = None
 
-    @field_validator("rpm_factor", "rudder_deg")
+    @field_validator("rpm_factor", "rudder_deg", "later_rpm_factor", "later_rudder_deg")
     @classmethod
-    def _increasing(cls, v: list[float], info: Any) -> list[float]:
-        return _strictly_increasing(info.field_name, v)
+    def _increasing(cls, v: list[float] | None, info: Any) -> list[float] | None:
+        return None if v is None else _strictly_increasing(info.field_name, v)
 
-    @field_validator("rpm_factor")
+    @field_validator("rpm_factor", "later_rpm_factor")
     @classmethod
-    def _positive(cls, v: list[float]) -> list[float]:
-        if v[0] <= 0.0:
-            raise ValueError(f"rpm_factor levels must be > 0, got {v}")
+    def _positive(cls, v: list[float] | None, info: Any) -> list[float] | None:
+        if v is not None and v[0] <= 0.0:
+            raise ValueError(f"{info.field_name} levels must be > 0, got {v}")
         return v
 
 
@@ -205,17 +207,37 @@ class TableSpec(_Section):
 
     @cached_property
     def control_grid(self) -> NDArray[np.float64]:
-        """Omega_eps as an array (n_controls, 2) of (rpm factor, rudder_rad), rpm-major."""
-        rpm, rud = np.meshgrid(self.controls.rpm_factor, np.radians(self.controls.rudder_deg), indexing="ij")
-        return np.stack([rpm.ravel(), rud.ravel()], axis=1)
+        """Omega_eps as an array (n_controls, 2) of (rpm factor, rudder_rad), rpm-major: the first segment's."""
+        return _grid(self.controls.rpm_factor, self.controls.rudder_deg)
+
+    @cached_property
+    def later_control_grid(self) -> NDArray[np.float64]:
+        """The controls of the segments after the first, (n_later, 2); ``[controls] later_*`` or Omega_eps.
+
+        The default spec holds the speed after the first segment (factor 1 only,
+        every rudder level): in closed loop a second speed change adds nothing the
+        first segment and V do not (``rasauv bench tables --study``), and it is 4/5
+        of the candidates.
+        """
+        c = self.controls
+        return _grid(
+            c.later_rpm_factor if c.later_rpm_factor is not None else c.rpm_factor,
+            c.later_rudder_deg if c.later_rudder_deg is not None else c.rudder_deg,
+        )
+
+    def segment_grids(self) -> list[NDArray[np.float64]]:
+        """The control grid of each segment: Omega_eps, then the later grid."""
+        return [self.control_grid] + [self.later_control_grid] * (self.horizon.segments - 1)
 
     def base_rpm(self, u_mps: float, k: ModelCoefficients) -> float:
         """The propeller rate the factors multiply at start speed ``u_mps``: the straight-run rate."""
         return straight_run_rpm(max(u_mps, self.controls.min_base_speed_mps), k)
 
-    def absolute_controls(self, base_rpm: float, k: ModelCoefficients) -> NDArray[np.float64]:
-        """Omega_eps (n_controls, 2) as (rpm, rudder_rad) for a base rate, clipped to the propeller's range."""
-        g = self.control_grid.copy()
+    def absolute_controls(
+        self, base_rpm: float, k: ModelCoefficients, grid: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """A control grid (Omega_eps by default) as (rpm, rudder_rad) for a base rate, clipped to the propeller."""
+        g = (self.control_grid if grid is None else grid).copy()
         g[:, 0] = np.clip(g[:, 0] * base_rpm, k.rpm_min, k.rpm_max)
         return g
 
@@ -231,10 +253,15 @@ class TableSpec(_Section):
 
     @property
     def n_candidates(self) -> int:
-        return int(len(self.control_grid) ** self.horizon.segments)
+        return int(np.prod([len(g) for g in self.segment_grids()]))
 
     def as_dict(self) -> dict[str, Any]:
         return self.model_dump(by_alias=True, mode="json")
+
+
+def _grid(rpm_factor: list[float], rudder_deg: list[float]) -> NDArray[np.float64]:
+    rpm, rud = np.meshgrid(rpm_factor, np.radians(rudder_deg), indexing="ij")
+    return np.stack([rpm.ravel(), rud.ravel()], axis=1)
 
 
 def file_sha256(path: Path) -> str:

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from autonomy.lookup.attainable import sideslip_mps
-from autonomy.lookup.bins import bin_simplex
+from autonomy.lookup.bins import BinGrid
 from autonomy.lookup.interpolate import RegularGrid, kuhn_interpolate, kuhn_locate_3d
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE, TableSpec, load_spec
 from autonomy.lookup.store import StaleTableError, StoredTable, open_table_dir
@@ -198,11 +198,13 @@ class LookupTables:
         self.controls: NDArray[np.float64] = np.asarray(a["controls"])
         self.sequences: NDArray[np.int32] = np.asarray(a["sequences"])
         self.sample_times_s: NDArray[np.float64] = np.asarray(a["sample_times"])
+        self.later_controls: NDArray[np.float64] = np.asarray(a["later_controls"])
         self._first = self.controls[self.sequences[:, 0]]  # (K, 2) (rpm factor, rudder rad)
-        self._last = self.controls[self.sequences[:, -1]]
+        last = self.later_controls if self.sequences.shape[1] > 1 else self.controls
+        self._last = last[self.sequences[:, -1]]
         self._rpm_base = np.asarray(a["rpm_base"], dtype=np.float64).reshape(-1)
         self.bin_axes = spec.bin_axes
-        self._bin_levels = [a.tolist() for a in spec.bin_axes]
+        self._bins = BinGrid(spec.bin_axes)
         self.sideslip_per_yaw_rate_m = float(a["sideslip_per_yaw_rate"][0])
         """a of the sheared sway bins: sideslip = v + a r (m)."""
         self.position_error_m = float(a["position_error_m"][0])
@@ -284,7 +286,7 @@ class LookupTables:
     def body_cloud(self, u_mps: float, v_mps: float, r_radps: float, rudder_rad: float) -> BodyCloud:
         """Every candidate from this velocity and actual rudder, interpolated between bins (start body frame)."""
         w_mps = sideslip_mps(v_mps, r_radps, self.sideslip_per_yaw_rate_m)
-        sx = bin_simplex(self._bin_levels, (u_mps, w_mps, r_radps, rudder_rad))
+        sx = self._bins.simplex((u_mps, w_mps, r_radps, rudder_rad))
         # in the tables' float32: half the time of a float64 product, and 2e-7 m from it
         w = sx.weight.astype(np.float32)
         idx = sx.flat_index
