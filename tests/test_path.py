@@ -59,12 +59,12 @@ def test_a_tight_corner_is_capped_at_half_the_shorter_leg() -> None:
 def test_the_along_leg_reference_is_continuous_through_the_hand_over() -> None:
     p = Path(SQUARE, 8.0)
     lo, _ = p.leg_window(1)
-    below, above = p.leg_along_m(1, lo - 1e-6), p.leg_along_m(1, lo + 1e-6)
+    below, above = p.reference_along_m(1, lo - 1e-6), p.reference_along_m(1, lo + 1e-6)
     assert below == pytest.approx(above, abs=1e-5)
     # on the second leg's straight part the along coordinate is the distance from its start
-    assert p.leg_along_m(1, 150.0) == pytest.approx(50.0)
+    assert p.reference_along_m(1, 150.0) == pytest.approx(50.0)
     # a reference point still short of the window continues by arc length
-    assert p.leg_along_m(1, lo - 10.0) == pytest.approx(p.leg_along_m(1, lo) - 10.0)
+    assert p.reference_along_m(1, lo - 10.0) == pytest.approx(p.reference_along_m(1, lo) - 10.0)
 
 
 def test_the_next_leg_takes_over_before_the_corner() -> None:

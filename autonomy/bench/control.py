@@ -276,11 +276,10 @@ def fly(
         states.append(truth)
         ests.append((est.x_m, est.y_m, est.psi_rad))
         commands.append((d.rpm, d.rudder_rad))
-        if t > 10.0 and follower.leg_index == path.n_legs - 1:
-            leg = path.leg(path.n_legs - 1, 0.0, t, 0.0)
-            h = leg.heading_rad
-            along = (truth[X] - leg.start_ne_m[0]) * math.cos(h) + (truth[Y] - leg.start_ne_m[1]) * math.sin(h)
-            if along >= leg.length_m and math.hypot(truth[X] - last[0], truth[Y] - last[1]) < 25.0:
+        final = path.n_legs - 1
+        if t > 10.0 and follower.leg_index == final:
+            past_end = path.point_along_m(final, truth[X], truth[Y]) >= path.leg_length_m(final)
+            if past_end and math.hypot(truth[X] - last[0], truth[Y] - last[1]) < 25.0:
                 finish = t
                 break
     return FlightRecord(

@@ -196,12 +196,12 @@ class Path:
         p = centre + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1]])
         return float(p[0]), float(p[1])
 
-    def leg_along_m(self, i: int, sigma_m: float) -> float:
+    def reference_along_m(self, i: int, sigma_m: float) -> float:
         """The reference point's coordinate along leg i (m from its start) when it is at ``sigma_m``."""
         lo, hi = self.leg_window(i)
 
         def project(s: float) -> float:
-            return self.along_leg_m(i, *self.point_at(s))
+            return self.point_along_m(i, *self.point_at(s))
 
         if sigma_m < lo:
             return project(lo) - (lo - sigma_m)
@@ -209,7 +209,7 @@ class Path:
             return project(hi) + (sigma_m - hi)
         return project(sigma_m)
 
-    def along_leg_m(self, i: int, x_m: float, y_m: float) -> float:
+    def point_along_m(self, i: int, x_m: float, y_m: float) -> float:
         """A point's coordinate along leg i's line (m from its start)."""
         d = self._dirs[i]
         return float((x_m - self._w[i, 0]) * d[0] + (y_m - self._w[i, 1]) * d[1])
@@ -273,13 +273,13 @@ class PathFollower:
         p = self.path
         while self.leg_index < p.n_legs - 1:
             i = self.leg_index
-            along = p.along_leg_m(i, x_m, y_m)
+            along = p.point_along_m(i, x_m, y_m)
             if along < p.leg_length_m(i) - p.lead_m(i) - max(speed_mps, 0.0) * self.turn_in_s:
                 break
             self.leg_index += 1
         i = self.leg_index
         sigma = self.sigma_at(t_s)
-        along_ref = p.leg_along_m(i, sigma)
+        along_ref = p.reference_along_m(i, sigma)
         ahead = self.sigma_at(t_s + self.lookahead_s)
-        speed = (p.leg_along_m(i, ahead) - along_ref) / self.lookahead_s if ahead > sigma else 0.0
+        speed = (p.reference_along_m(i, ahead) - along_ref) / self.lookahead_s if ahead > sigma else 0.0
         return p.leg(i, along_ref, t_s, speed)
