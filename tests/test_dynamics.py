@@ -160,3 +160,19 @@ def test_speed_step_rise_time_is_finite_and_ordered(k: ModelCoefficients) -> Non
 def test_steady_turn_needs_thrust(k: ModelCoefficients) -> None:
     with pytest.raises(ValueError, match="rpm must be > 0"):
         steady_turn(k, 0.0, RUDDER_MAX)
+
+
+@pytest.mark.parametrize("rpm", [100.0, 300.0, 700.0, 800.0, 900.0, 1000.0, 1500.0, 2000.0, 2400.0])
+def test_a_steady_turn_exists_over_the_whole_admissible_set(rpm: float, k: ModelCoefficients) -> None:
+    for rudder_deg in (-13.6, -9.0, -4.5, 0.0, 4.5, 9.0, 13.6):  # 700/13.6, 800/9, 900/4.5 failed before
+        t = steady_turn(k, rpm, math.radians(rudder_deg))
+        assert math.isfinite(t.u_mps) and t.u_mps > 0.0
+        assert (
+            abs(t.r_radps) < 1.0 and math.copysign(1.0, t.r_radps) == math.copysign(1.0, rudder_deg)
+        ) or t.r_radps == 0
+
+
+@pytest.mark.parametrize(("to_rpm", "from_rpm"), [(1000.0, 0.0), (2000.0, 1000.0), (700.0, 2400.0), (2400.0, 100.0)])
+def test_a_speed_step_exists_between_any_two_rates(to_rpm: float, from_rpm: float, k: ModelCoefficients) -> None:
+    s = speed_step(k, to_rpm, from_rpm)
+    assert math.isfinite(s.rise_time_90_s) and s.steady_speed_mps > 0.0

@@ -10,12 +10,14 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from autonomy.lookup.attainable import bin_initial_state
 from autonomy.lookup.build import build_tables
 from autonomy.lookup.frames import leg_frame, loiter_frame
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE, TableSpec, load_spec
-from autonomy.lookup.store import MANIFEST, StaleTableError, TableError, open_table_dir
+from autonomy.lookup.store import MANIFEST, StaleTableError, TableError, canonical_sha256, open_table_dir
 from autonomy.lookup.tables import LookupTables, ensure_tables
 from vehicle_model import ConfigError, CurrentField, ModelCoefficients, integrate, load_vehicle_params, straight_run_rpm
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
@@ -356,6 +358,60 @@ def test_spec_horizon_must_be_whole_steps(tmp_path: Path) -> None:
         load_spec(spec_path)
 
 
+def _spec_variant(tmp_path: Path, old: str, new: str) -> Path:
+    spec_path = _private_spec(tmp_path / "variant")
+    text = spec_path.read_text()
+    assert old in text, f"fixture text {old!r} not in the small spec"
+    spec_path.write_text(text.replace(old, new, 1))
+    return spec_path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        (
+            "rudder_deg = [-13.6, 0.0, 13.6]\n\n[horizon]",
+            "rudder_deg = [-45.0, 0.0, 45.0]\n\n[horizon]",
+            r"\[controls.rudder_deg\] 45 deg is beyond the rudder's limit of 13.6 deg .*max_deg",
+        ),
+        (
+            "rpm_factor = [0.7, 1.0, 1.3]",
+            "rpm_factor = [1.0, 5.0, 9.0]",
+            r"\[controls.rpm_factor\] 9 times the holding rate .* beyond the propeller's 2400 rpm .*rpm_max",
+        ),
+    ],
+    ids=["rudder", "propeller"],
+)
+def test_a_spec_of_controls_the_vehicle_cannot_fly_is_refused_naming_the_key_and_limit(
+    old: str, new: str, message: str, tmp_path: Path
+) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_spec(_spec_variant(tmp_path, old, new))
+
+
+def test_a_table_name_is_a_name_not_a_path(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"\[name\] String should match pattern"):
+        load_spec(_spec_variant(tmp_path, 'name = "remus100-small"', 'name = "../../evil"'))
+
+
+def test_a_bin_axis_needs_two_levels(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"\[bins.u_mps\] List should have at least 2 items"):
+        load_spec(_spec_variant(tmp_path, "u_mps = [1.0, 1.5, 2.0]", "u_mps = [1.5]"))
+
+
+def test_a_spec_too_large_to_build_in_memory_is_refused_before_building(tmp_path: Path) -> None:
+    huge = "cross_track_m = [-30.0, 30.0, 200001]"  # a value grid of 100 M points
+    with pytest.raises(ConfigError, match=r"needs about .* GB for the value iteration's grid\), more than half"):
+        load_spec(_spec_variant(tmp_path, "cross_track_m = [-30.0, 30.0, 21]", huge))
+
+
+def test_a_boolean_or_a_string_is_not_a_number_in_a_spec(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"\[horizon.delta_s\] Input should be a valid number"):
+        load_spec(_spec_variant(tmp_path, "delta_s = 2.0", "delta_s = true"))
+    with pytest.raises(ConfigError, match=r"\[horizon.segments\] Input should be a valid integer"):
+        load_spec(_spec_variant(tmp_path / "2", "segments = 2", 'segments = "2"'))
+
+
 def test_bin_simplex_weights_are_barycentric_for_the_query() -> None:
     from autonomy.lookup.bins import bin_simplex
 
@@ -376,9 +432,87 @@ def test_table_from_another_builder_is_refused_and_rebuilt_when_needed(
 ) -> None:
     d = _copy(built, tmp_path)
     m = json.loads((d / MANIFEST).read_text())
-    m["builder_sha256"] = "0" * 64  # as if built by an older table builder
+    m["builder_sha256"] = "0" * 64  # as if built by an older table builder, which signed its manifest
+    m["manifest_sha256"] = canonical_sha256(m)
     (d / MANIFEST).write_text(json.dumps(m))
     with pytest.raises(StaleTableError, match=r"built from another table builder than this rasauv's"):
         open_table_dir(d, built[0])
     t = ensure_tables(built[0].path, d, jobs=1, progress=False)
     assert t.manifest["builder_sha256"] != "0" * 64
+
+
+def test_an_edited_figure_in_the_manifest_is_refused(
+    built: tuple[TableSpec, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    d = _copy(built, tmp_path)
+    m = json.loads((d / MANIFEST).read_text())
+    m["proposition2"]["measured_position_m_max"] = 50.0  # the figure that once sized the tube
+    (d / MANIFEST).write_text(json.dumps(m, indent=2))
+    with pytest.raises(TableError, match=r"manifest.json: contents differ from its manifest_sha256 \(altered\)"):
+        open_table_dir(d, built[0])
+
+
+def test_a_manifest_rewritten_without_changing_a_value_still_opens(
+    built: tuple[TableSpec, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    d = _copy(built, tmp_path)
+    m = json.loads((d / MANIFEST).read_text())
+    (d / MANIFEST).write_text(json.dumps(m, indent=7, sort_keys=False))  # another layout, the same values
+    assert open_table_dir(d, built[0]).manifest == m
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda m: m.update(arrays=list(m["arrays"])), r"\[arrays\] Input should be a valid dictionary"),
+        (lambda m: m["arrays"]["pose"].pop("sha256"), r"\[arrays.pose.sha256\] Field required"),
+        (lambda m: m.update(format_version="3"), r"\[format_version\] must be an integer, got '3'"),
+    ],
+    ids=["arrays a list", "an entry without its sha256", "format_version a string"],
+)
+def test_a_malformed_manifest_is_a_table_error_naming_the_key(
+    edit: Any, message: str, built: tuple[TableSpec, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    d = _copy(built, tmp_path)
+    m = json.loads((d / MANIFEST).read_text())
+    edit(m)
+    (d / MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(TableError, match=message):
+        open_table_dir(d, built[0])
+
+
+def test_building_into_an_existing_file_is_refused_before_any_work(
+    built: tuple[TableSpec, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    target = tmp_path / "a_file"
+    target.write_text("not a directory")
+    with pytest.raises(TableError, match=r"a_file: exists and is not a directory"):
+        build_tables(built[0], target, jobs=1, progress=False)
+
+
+def _values(t: LookupTables) -> list[np.ndarray]:
+    """Everything the controllers read from a table, the manifest's figures included."""
+    arrays = [np.asarray(a) for _, a in sorted(open_table_dir(t.directory).arrays.items())]
+    return [*arrays, np.array([t.position_error_m, t.sideslip_per_yaw_rate_m, t.proposition2_measured])]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_edit_of_any_byte_is_refused_or_changes_nothing_the_controller_reads(
+    data: st.DataObject, built: tuple[TableSpec, Path, dict[str, Any]], tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    d = _copy(built, tmp_path_factory.mktemp("edit"))
+    before = _values(LookupTables.open(d, built[0]))
+    files = sorted(p for p in d.iterdir() if p.is_file())
+    target = data.draw(st.sampled_from(files), label="file")
+    content = bytearray(target.read_bytes())
+    at = data.draw(st.integers(0, len(content) - 1), label="offset")
+    new = data.draw(st.integers(0, 255).filter(lambda b: b != content[at]), label="byte")
+    content[at] = new
+    target.write_bytes(bytes(content))
+    try:
+        after = _values(LookupTables.open(d, built[0]))
+    except TableError:
+        return  # refused: fine
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)

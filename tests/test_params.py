@@ -86,3 +86,38 @@ def test_rpm_range_must_be_ordered(tmp_path: Path) -> None:
     path = _write_variant(tmp_path, "rpm_min = 0.0", "rpm_min = 3000.0")
     with pytest.raises(ConfigError, match=r"rpm_min \(3000\.0\) must be below rpm_max"):
         load_vehicle_params(path)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("mass_kg = 30.48", "mass_kg = true", r"\[rigid_body.mass_kg\] Input should be a valid number \(got True\)"),
+        (
+            "mass_kg = 30.48",
+            'mass_kg = "30.48"',
+            r"\[rigid_body.mass_kg\] Input should be a valid number \(got '30.48'\)",
+        ),
+    ],
+    ids=["boolean", "string"],
+)
+def test_only_a_number_is_a_number(old: str, new: str, message: str, tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_vehicle_params(_write_variant(tmp_path, old, new))
+
+
+def test_a_file_that_is_not_utf8_text_is_refused_naming_it(tmp_path: Path) -> None:
+    path = tmp_path / "vehicle.toml"
+    path.write_bytes(b'schema = 1\nname = "\xff\xfe"\n')
+    with pytest.raises(ConfigError, match=r"vehicle.toml: not a text file in UTF-8"):
+        load_vehicle_params(path)
+
+
+def test_a_directory_is_not_a_vehicle_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"is a directory; expected a vehicle parameter file"):
+        load_vehicle_params(tmp_path)
+
+
+def test_a_vehicle_whose_damping_would_accelerate_it_is_refused(tmp_path: Path) -> None:
+    path = _write_variant(tmp_path, "Y_vv = -1310.0", "Y_vv = 1310.0")
+    with pytest.raises(ConfigError, match=r"Y_vv must be negative \(quadratic damping opposes the motion\)"):
+        load_vehicle_params(path)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vehicle_model.errors import InputError
 from vehicle_model.params import ModelCoefficients
 
 __all__ = ["saturate_command", "state_derivative", "thrust_n"]
@@ -43,7 +44,7 @@ def saturate_command(command: ArrayLike, k: ModelCoefficients) -> NDArray[np.flo
     """Clip a (2,) or (2, N) command [rpm, rudder_rad] to the admissible set."""
     c = np.asarray(command, dtype=np.float64)
     if c.shape[0] != 2:
-        raise ValueError(f"expected a command array with 2 rows (rpm, rudder_rad), got {c.shape}")
+        raise InputError(f"expected a command array with 2 rows (rpm, rudder_rad), got {c.shape}")
     return np.stack([np.clip(c[0], k.rpm_min, k.rpm_max), np.clip(c[1], -k.rudder_max_rad, k.rudder_max_rad)])
 
 

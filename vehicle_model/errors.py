@@ -7,7 +7,7 @@ knows nothing of us).
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "RasauvError"]
+__all__ = ["ConfigError", "InputError", "RasauvError"]
 
 
 class RasauvError(Exception):
@@ -19,3 +19,7 @@ class ConfigError(RasauvError, ValueError):
 
     The message names the file, the key and what was expected.
     """
+
+
+class InputError(RasauvError, ValueError):
+    """A function was called with a value outside its domain (the message says which and what was expected)."""

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vehicle_model.current import CurrentField
 from vehicle_model.dynamics import saturate_command, state_derivative
+from vehicle_model.errors import InputError
 from vehicle_model.params import ModelCoefficients
 
 __all__ = ["Trajectory", "integrate", "rk4_step"]
@@ -85,7 +86,7 @@ def integrate(
     accumulate rounding in the clock.
     """
     if n_steps < 0 or dt_s <= 0.0:
-        raise ValueError(f"need n_steps >= 0 and dt_s > 0, got {n_steps}, {dt_s}")
+        raise InputError(f"integrate: need n_steps >= 0 and dt_s > 0, got {n_steps}, {dt_s}")
     x = np.array(state0, dtype=np.float64)
     cmd = saturate_command(command, k)
     if cmd.ndim < x.ndim:

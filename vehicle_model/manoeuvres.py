@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import root
 
 from vehicle_model.dynamics import saturate_command, state_derivative
-from vehicle_model.errors import RasauvError
+from vehicle_model.errors import InputError, RasauvError
 from vehicle_model.integrate import integrate
 from vehicle_model.params import ModelCoefficients
 from vehicle_model.trim import straight_run_rpm
@@ -91,7 +91,7 @@ def _steady_nu(k: ModelCoefficients, rpm: float, rudder_rad: float) -> np.ndarra
 def steady_turn(k: ModelCoefficients, rpm: float, rudder_rad: float) -> SteadyTurn:
     """The steady motion under a constant (saturated) command."""
     if saturate_command([rpm, rudder_rad], k)[0] <= 0.0:
-        raise ValueError("a steady turn needs thrust: rpm must be > 0")
+        raise InputError(f"a steady turn needs thrust: rpm must be > 0, got {rpm}")
     u, v, r = _steady_nu(k, rpm, rudder_rad)
     cmd = saturate_command([rpm, rudder_rad], k)
     return SteadyTurn(float(cmd[0]), float(cmd[1]), float(u), float(v), float(r))

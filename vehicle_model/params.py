@@ -18,10 +18,10 @@ from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field, model_validator
 
 from vehicle_model.errors import ConfigError
-from vehicle_model.tomlconfig import load_toml
+from vehicle_model.tomlconfig import FileSection, load_toml
 
 __all__ = [
     "DEFAULT_VEHICLE_FILE",
@@ -44,13 +44,13 @@ class RudderSign(StrEnum):
     STARBOARD_POSITIVE = "starboard_positive"  # ours
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+class _Section(FileSection):
+    pass
 
 
 class Source(_Section):
     reference: str = Field(min_length=1)
-    rudder_sign: RudderSign
+    rudder_sign: RudderSign = Field(strict=False)  # the file has its name as a string
 
 
 class RigidBody(_Section):
@@ -150,6 +150,19 @@ class VehicleParams(_Section):
     hydrodynamics: Hydrodynamics
     propeller: Propeller
     rudder: Rudder
+
+    @model_validator(mode="after")
+    def _damping_opposes_motion(self) -> VehicleParams:
+        """The quadratic damping must dissipate: with X_u|u|, Y_v|v| or N_r|r| of the wrong sign the
+        model gains energy from its own motion and runs away (a flipped sign overflows in seconds)."""
+        h = self.hydrodynamics
+        wrong = [name for name in ("X_uu", "Y_vv", "N_rr") if not getattr(h, name) < 0.0]
+        if wrong:
+            raise ValueError(
+                f"[hydrodynamics] {', '.join(wrong)} must be negative (quadratic damping opposes the motion); "
+                f"got {', '.join(f'{n} = {getattr(h, n)}' for n in wrong)}: a vehicle that would accelerate itself"
+            )
+        return self
 
     @cached_property
     def coefficients(self) -> ModelCoefficients:

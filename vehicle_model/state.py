@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vehicle_model.angles import wrap_pi
+from vehicle_model.errors import InputError
 
 __all__ = [
     "CMD_RPM",
@@ -80,7 +81,7 @@ class VehicleState:
     def from_array(cls, a: NDArray[np.float64]) -> VehicleState:
         """From a (8,) array; the heading is wrapped to (-pi, pi]."""
         if a.shape != (STATE_SIZE,):
-            raise ValueError(f"expected a state array of shape (8,), got {a.shape}")
+            raise InputError(f"expected a state array of shape (8,), got {a.shape}")
         return cls(
             float(a[X]),
             float(a[Y]),

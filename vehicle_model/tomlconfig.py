@@ -2,7 +2,8 @@
 
 Every config and data file of the project goes through :func:`load_toml`, so
 every one reports a problem the same way: the file, then one line per bad key
-as ``[section.key] what was expected (got ...)``; unknown keys are errors.
+as ``[section.key] what was expected (got ...)``; unknown keys are errors, and
+types are strict (``mass_kg = true`` or ``"30.48"`` is not a number).
 
 Settings built in code (a controller's or the EKF's tuning) derive from
 :class:`Settings`: the same pydantic validation at construction, frozen,
@@ -21,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from vehicle_model.errors import ConfigError
 
-__all__ = ["Settings", "format_validation_error", "load_toml"]
+__all__ = ["FileSection", "Settings", "format_validation_error", "load_toml"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -44,6 +45,12 @@ def load_toml(path: Path, model: type[M], what: str, extra: dict[str, Any] | Non
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory; expected a {what} (a TOML file)") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file in UTF-8 (byte {exc.start}); expected a {what} in TOML") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the {what}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     for key in extra or {}:
@@ -55,6 +62,17 @@ def load_toml(path: Path, model: type[M], what: str, extra: dict[str, Any] | Non
         raise ConfigError(format_validation_error(path, what, exc)) from None
 
 
+class FileSection(BaseModel):
+    """The base of every section of a config file: frozen, unknown keys refused, types strict.
+
+    Strict: a boolean is not a number and neither is a string (``mass_kg = true``,
+    ``"30.48"``), an integer key takes no 2.0; an integer is still a fine float.
+    A field that takes a name from the file (an enum) says ``Field(strict=False)``.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+
 class Settings(BaseModel):
     """Frozen, validated settings; a bad value is a :class:`ConfigError` that names the field.
 
@@ -63,7 +81,7 @@ class Settings(BaseModel):
     the same class from a file.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, strict=True)
 
     def __init__(self, **data: Any) -> None:
         try:

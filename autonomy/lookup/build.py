@@ -31,7 +31,7 @@ from autonomy.lookup.proposition2 import (
     sample_admissible_states,
 )
 from autonomy.lookup.spec import TableSpec, load_spec
-from autonomy.lookup.store import write_table_dir
+from autonomy.lookup.store import check_output_dir, write_table_dir
 from autonomy.lookup.value import (
     ValueSolution,
     loiter_grid,
@@ -197,6 +197,7 @@ def build_tables(
     """Build every table of ``spec`` into ``out`` (default: beside the spec); returns the manifest."""
     started = time.perf_counter()
     out = out if out is not None else default_table_dir(spec)
+    check_output_dir(out)  # before minutes of work, not after
     k = load_vehicle_params(spec.vehicle_path).coefficients
     bins = _bin_values(spec)
     shear = steady_turn_sideslip_per_yaw_rate_m(k, spec.cost.nominal_speed_mps)

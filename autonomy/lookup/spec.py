@@ -12,26 +12,30 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
+import os
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BeforeValidator, Field, field_validator, model_validator
 
 from vehicle_model.errors import ConfigError
 from vehicle_model.params import ModelCoefficients
-from vehicle_model.tomlconfig import load_toml
+from vehicle_model.tomlconfig import FileSection, load_toml
 from vehicle_model.trim import straight_run_rpm
 
-__all__ = ["DEFAULT_SPEC_FILE", "TableSpec", "file_sha256", "load_spec"]
+__all__ = ["DEFAULT_SPEC_FILE", "TableSpec", "estimated_build_bytes", "file_sha256", "load_spec"]
 
 DEFAULT_SPEC_FILE = Path(__file__).resolve().parents[2] / "tables" / "remus100.toml"
 
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Levels = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=1)]
+Axis = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=2)]
+"""Levels that are interpolated between (bins) or refined (Omega_eps for Proposition 2): two at least."""
 
 
 def _strictly_increasing(name: str, values: list[float]) -> list[float]:
@@ -40,8 +44,8 @@ def _strictly_increasing(name: str, values: list[float]) -> list[float]:
     return values
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+class _Section(FileSection):
+    pass
 
 
 class Controls(_Section):
@@ -56,8 +60,8 @@ class Controls(_Section):
     error where the thrust that closes it costs more than the error.
     """
 
-    rpm_factor: Levels
-    rudder_deg: Levels
+    rpm_factor: Axis
+    rudder_deg: Axis
     min_base_speed_mps: Positive = 0.5
     later_rpm_factor: Levels | None = None
     later_rudder_deg: Levels | None = None
@@ -110,10 +114,10 @@ class Bins(_Section):
     the vehicle visits with a third of the levels a plain v axis needs.
     """
 
-    u_mps: Levels
-    sideslip_mps: Levels
-    r_radps: Levels
-    rudder_deg: Levels
+    u_mps: Axis
+    sideslip_mps: Axis
+    r_radps: Axis
+    rudder_deg: Axis
 
     @field_validator("u_mps", "sideslip_mps", "r_radps", "rudder_deg")
     @classmethod
@@ -140,7 +144,11 @@ def _check_axis(v: tuple[float, float, int]) -> tuple[float, float, int]:
     return v
 
 
-AxisRange = Annotated[tuple[float, float, int], AfterValidator(_check_axis)]
+def _list_to_tuple(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list) else v  # TOML has arrays, not tuples
+
+
+AxisRange = Annotated[tuple[float, float, int], BeforeValidator(_list_to_tuple), AfterValidator(_check_axis)]
 
 
 class _ValueGrid(_Section):
@@ -190,7 +198,8 @@ class TableSpec(_Section):
     """A validated table build spec; ``path`` is where it was read from."""
 
     schema_: Literal[2] = Field(alias="schema")
-    name: str = Field(min_length=1)
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+    """A name, not a path: the tables are written to tables/<name>/ beside the spec."""
     vehicle: str
     controls: Controls
     horizon: Horizon
@@ -273,9 +282,70 @@ def file_sha256(path: Path) -> str:
 
 
 def load_spec(path: Path | str = DEFAULT_SPEC_FILE) -> TableSpec:
-    """Read and validate a table build spec; errors name the file and the key."""
+    """Read and validate a table build spec; errors name the file and the key.
+
+    Beyond the schema: the controls and the actual-rudder bins must lie within
+    the limits of the vehicle file the spec names (a table of commands the
+    vehicle cannot fly is refused, naming the key and the limit), and the
+    build must fit in memory.
+    """
     path = Path(path).resolve()
     spec = load_toml(path, TableSpec, "table spec", extra={"path": path})
     if not spec.vehicle_path.is_file():
         raise ConfigError(f"{path}: [vehicle] file not found: {spec.vehicle_path}")
+    from vehicle_model.params import load_vehicle_params
+
+    _check_limits(path, spec, load_vehicle_params(spec.vehicle_path).coefficients)
+    _check_size(path, spec)
     return spec
+
+
+def _check_limits(path: Path, spec: TableSpec, k: ModelCoefficients) -> None:
+    limit_deg = math.degrees(k.rudder_max_rad)
+    c = spec.controls
+    for key, levels in (
+        ("controls.rudder_deg", c.rudder_deg),
+        ("controls.later_rudder_deg", c.later_rudder_deg or []),
+        ("bins.rudder_deg", spec.bins.rudder_deg),
+    ):
+        worst = max((abs(v) for v in levels), default=0.0)
+        if worst > limit_deg + 1e-9:
+            raise ConfigError(
+                f"{path}: [{key}] {worst:g} deg is beyond the rudder's limit of {limit_deg:g} deg "
+                f"in {spec.vehicle_path} ([rudder] max_deg); the vehicle cannot fly it"
+            )
+    slowest = straight_run_rpm(c.min_base_speed_mps, k)
+    for key, factors in (("controls.rpm_factor", c.rpm_factor), ("controls.later_rpm_factor", c.later_rpm_factor)):
+        if factors and max(factors) * slowest > k.rpm_max:
+            raise ConfigError(
+                f"{path}: [{key}] {max(factors):g} times the holding rate at {c.min_base_speed_mps:g} m/s "
+                f"({slowest:.0f} rpm) is beyond the propeller's {k.rpm_max:g} rpm in {spec.vehicle_path} "
+                "([propeller] rpm_max): every bin would clip it"
+            )
+
+
+def estimated_build_bytes(spec: TableSpec) -> tuple[int, int]:
+    """Peak memory of a build, roughly: (the candidate arrays, the largest value iteration's transitions)."""
+    K = spec.n_candidates
+    S = spec.horizon.segments * spec.horizon.samples_per_segment
+    bins = int(np.prod(spec.bin_shape))
+    arrays = bins * K * (S * 3 + 3 + 2) * 4 * 2  # float32, held once as float64 results before the cast
+    sv = spec.value.straight
+    points = sv.cross_track_m[2] * sv.along_track_m[2] * sv.heading_bins
+    transitions = points * len(spec.control_grid) * (4 * 16 + S * 3 * 8)  # sparse weights and the paths
+    return int(arrays), int(transitions)
+
+
+def _check_size(path: Path, spec: TableSpec) -> None:
+    arrays, transitions = estimated_build_bytes(spec)
+    try:
+        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not a POSIX system: no check
+        return
+    if arrays + transitions > have // 2:
+        raise ConfigError(
+            f"{path}: building these tables needs about {(arrays + transitions) / 1e9:.1f} GB "
+            f"({arrays / 1e9:.1f} GB for {spec.n_candidates} candidates x {int(np.prod(spec.bin_shape))} bins, "
+            f"{transitions / 1e9:.1f} GB for the value iteration's grid), more than half this machine's "
+            f"{have / 1e9:.1f} GB; use fewer [controls] or [bins] levels, or a coarser [value.straight] grid"
+        )

@@ -3,7 +3,9 @@
 ``manifest.json`` records what the arrays were built from (the spec, the
 SHA-256 of the spec file and of the vehicle parameter file), the table-format
 and package versions, the build time, the sizes, the build's figures and the
-SHA-256 of every array file.  :func:`open_table_dir` checks all of it before
+SHA-256 of every array file; ``manifest_sha256`` covers the manifest itself
+(its canonical JSON without that key), so no figure in it can be edited
+unseen either.  :func:`open_table_dir` checks all of it before
 it memory-maps a single array, and refuses, naming the file and saying how to
 rebuild, a table that is missing, truncated, altered, newer than this code, or
 built from another spec, another vehicle or another version of the builder's
@@ -23,9 +25,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from autonomy.lookup.spec import TableSpec, file_sha256
 from vehicle_model.errors import RasauvError
+from vehicle_model.tomlconfig import format_validation_error
 
 __all__ = [
     "FORMAT_VERSION",
@@ -34,11 +38,14 @@ __all__ = [
     "StoredTable",
     "TableError",
     "builder_sha256",
+    "canonical_sha256",
+    "check_output_dir",
     "open_table_dir",
+    "read_manifest",
     "write_table_dir",
 ]
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3  # 3: the manifest's own checksum
 MANIFEST = "manifest.json"
 
 
@@ -93,10 +100,27 @@ def _rebuild_hint(spec_path: Path | str, directory: Path) -> str:
     return f"rebuild it with: rasauv tables build {spec_path} --out {directory}"
 
 
+def canonical_sha256(manifest: Mapping[str, Any]) -> str:
+    """SHA-256 of a manifest's canonical JSON (sorted keys, no spaces), ``manifest_sha256`` left out.
+
+    Canonical, so an edit that changes no value (indentation, key order) changes nothing.
+    """
+    body = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def check_output_dir(directory: Path) -> None:
+    """Refuse to build into a path that is not a directory we may fill."""
+    if directory.exists() and not directory.is_dir():
+        raise TableError(f"{directory}: exists and is not a directory; give --out a directory to write the tables to")
+
+
 def write_table_dir(
     directory: Path, spec: TableSpec, arrays: Mapping[str, NDArray[Any]], figures: Mapping[str, Any]
 ) -> dict[str, Any]:
     """Write arrays and manifest; the manifest goes last, so a half-written table has none."""
+    check_output_dir(directory)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / MANIFEST).unlink(missing_ok=True)
     entries: dict[str, Any] = {}
@@ -124,6 +148,7 @@ def write_table_dir(
         "total_bytes": sum(e["bytes"] for e in entries.values()),
         **figures,
     }
+    manifest["manifest_sha256"] = canonical_sha256(manifest)
     tmp = directory / (MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     tmp.replace(directory / MANIFEST)
@@ -139,7 +164,29 @@ class StoredTable:
     arrays: dict[str, NDArray[Any]]
 
 
+class _ArrayEntry(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+    file: str = Field(pattern=r"^[A-Za-z0-9_]+\.npy$")
+    shape: list[int]
+    dtype: str
+    bytes: int
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+class _ManifestHead(BaseModel):
+    """The part of a manifest that opening a table relies on; the figures are free-form."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    format_version: int
+    arrays: dict[str, _ArrayEntry]
+    manifest_sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
 def read_manifest(directory: Path) -> dict[str, Any]:
+    """The verified manifest of a table directory: well-formed, of a format we read, unaltered.
+
+    A table of an older format is stale (:class:`StaleTableError`: rebuilding fixes it).
+    """
     path = directory / MANIFEST
     if not path.is_file():
         raise TableError(f"{path}: no table manifest here (not built, or the build did not finish)")
@@ -149,6 +196,24 @@ def read_manifest(directory: Path) -> dict[str, Any]:
         raise TableError(f"{path}: manifest is not valid JSON ({exc})") from None
     if not isinstance(manifest, dict) or "format_version" not in manifest or "arrays" not in manifest:
         raise TableError(f"{path}: not a table manifest (no format_version or arrays)")
+    version = manifest["format_version"]
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise TableError(f"{path}: [format_version] must be an integer, got {version!r} (a damaged manifest)")
+    spec_path = manifest.get("spec_file", "SPEC")
+    hint = _rebuild_hint(spec_path, directory)
+    if version > FORMAT_VERSION:
+        raise TableError(
+            f"{path}: table format {version} is newer than this rasauv reads ({FORMAT_VERSION}); "
+            f"upgrade rasauv or {hint}"
+        )
+    if version < FORMAT_VERSION:
+        raise StaleTableError(f"{path}: table format {version} is older than this rasauv's ({FORMAT_VERSION}); {hint}")
+    try:
+        _ManifestHead.model_validate(manifest)
+    except ValidationError as exc:
+        raise TableError(f"{format_validation_error(path, 'table manifest', exc)}\n  {hint}") from None
+    if canonical_sha256(manifest) != manifest["manifest_sha256"]:
+        raise TableError(f"{path}: contents differ from its manifest_sha256 (altered); {hint}")
     return manifest
 
 
@@ -164,14 +229,6 @@ def open_table_dir(directory: Path | str, spec: TableSpec | None = None, check_s
     manifest = read_manifest(directory)
     spec_path = spec.path if spec is not None else manifest.get("spec_file", "SPEC")
     hint = _rebuild_hint(spec_path, directory)
-    version = manifest["format_version"]
-    if not isinstance(version, int) or version > FORMAT_VERSION:
-        raise TableError(
-            f"{directory / MANIFEST}: table format {version} is newer than this rasauv reads "
-            f"({FORMAT_VERSION}); upgrade rasauv or {hint}"
-        )
-    if version < FORMAT_VERSION:
-        raise StaleTableError(f"{directory / MANIFEST}: table format {version} is older than this rasauv's; {hint}")
     if spec is not None:
         for key, path in (("spec_sha256", spec.path), ("vehicle_sha256", spec.vehicle_path)):
             if manifest.get(key) != file_sha256(path):
