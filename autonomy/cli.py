@@ -1,8 +1,14 @@
-"""The ``rasauv`` command line.
+"""The rasauv command line.
 
 Each subcommand is a small function over the library; output for people by
-default, ``--json`` where a script or a later check reads it (those keys are a
+default, --json where a script or a later check reads it (those keys are a
 contract).  Degrees appear here and in config files only.
+
+Nothing a user types ends in a traceback.  argparse refuses a value of the
+wrong syntax, not finite or out of range (exit 2, naming the option); an
+actuator value is checked against the vehicle file once it is loaded; a
+RasauvError from the library is the user's to fix (exit 2, its message).
+Anything else is a bug: one line and exit 1, or the traceback with --debug.
 """
 
 from __future__ import annotations
@@ -11,15 +17,125 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE
-from vehicle_model import RasauvError, load_vehicle_params, speed_step, steady_turn
+from vehicle_model import ModelCoefficients, RasauvError, load_vehicle_params, speed_step, steady_turn
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
 
-__all__ = ["main"]
+__all__ = ["CommandLineError", "main"]
+
+# Upper bounds of the sizes, so that a slip of the keyboard is refused instead of
+# running out of memory or for days: the largest batch takes 0.65 GB.
+MAX_TRAJECTORIES = 1_000_000
+MAX_HORIZON_S = 3600.0
+MAX_REPEATS = 1000
+MAX_TRIALS = 10_000
+MAX_JOBS = 64
+MAX_SEEDS = 100
+
+
+class CommandLineError(RasauvError, ValueError):
+    """A command-line value that the loaded files refuse; reported like any RasauvError."""
+
+
+# --- argparse types: syntax and finiteness, with messages that say what was expected ---
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _positive(requirement: str) -> Callable[[str], float]:
+    """A finite number > 0; ``requirement`` says why, as the message."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if value <= 0.0:
+            raise argparse.ArgumentTypeError(f"{requirement}, got {text}")
+        return value
+
+    return parse
+
+
+def _non_negative(requirement: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        value = _number(text)
+        if value < 0.0:
+            raise argparse.ArgumentTypeError(f"{requirement}, got {text}")
+        return value
+
+    return parse
+
+
+def _number_in(low: float, high: float, unit: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected {low:g} to {high:g} {unit}, got {text}")
+        return value
+
+    return parse
+
+
+def _whole(low: int, high: int) -> Callable[[str], int]:
+    """A whole number in [low, high]; 2.5 or 1e4 is refused, not rounded."""
+
+    def parse(text: str) -> int:
+        expected = f"expected a whole number from {low} to {high}"
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{expected}, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{expected}, got {value}")
+        return value
+
+    return parse
+
+
+def _output_file(text: str) -> str:
+    """A file the figures can be written to: checked before a run of minutes, not after it."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory; expected a file to write the figures to")
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{path.parent} is not a directory; expected FILE in an existing directory")
+    return text
+
+
+# --- checks against the vehicle file, once it is loaded ---
+
+
+def _check_rpm(option: str, rpm: float, k: ModelCoefficients, vehicle: str) -> None:
+    """Refuse, not clamp: a figure for a rate the propeller cannot turn is not the one asked for."""
+    if not k.rpm_min <= rpm <= k.rpm_max:
+        raise CommandLineError(
+            f"{option} {rpm:g} is beyond the propeller's limits: expected {k.rpm_min:g} to {k.rpm_max:g} rpm "
+            f"([propeller] rpm_min and rpm_max in {vehicle})"
+        )
+
+
+def _check_rudder(rudder_deg: float, k: ModelCoefficients, vehicle: str) -> None:
+    # compared in radians: the limit is stored in radians, and 13.6 deg must pass at 13.6
+    if abs(math.radians(rudder_deg)) > k.rudder_max_rad:
+        limit = math.degrees(k.rudder_max_rad)
+        raise CommandLineError(
+            f"--rudder {rudder_deg:g} is beyond the rudder's limit: expected -{limit:g} to {limit:g} deg "
+            f"([rudder] max_deg in {vehicle})"
+        )
+
+
+# --- output ---
 
 
 def _emit(data: dict[str, object], as_json: bool, title: str) -> None:
@@ -37,8 +153,70 @@ def _finite_or_none(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _write_json(path: str | None, data: Mapping[str, object]) -> None:
+    if not path:
+        return
+    try:
+        Path(path).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise CommandLineError(f"--json {path}: cannot write the figures: {exc.strerror}") from None
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        # a rate of millions reads better as 3,912,346 than as 3.912e+06
+        return f"{value:,.0f}" if abs(value) >= 1e5 else f"{value:.4g}"
+    if isinstance(value, list):
+        return ", ".join(_cell(v) for v in value)
+    return "-" if value is None else str(value)
+
+
+def _flat(data: Mapping[str, Any], prefix: str = "") -> dict[str, object]:
+    """Nested figures (rejected_outliers: {...}) as rows of their own: rejected_outliers.outliers."""
+    rows: dict[str, object] = {}
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            rows.update(_flat(value, f"{prefix}{key}."))
+        else:
+            rows[f"{prefix}{key}"] = value
+    return rows
+
+
+def _judged(targets: Mapping[str, tuple[str, float]], verdicts: Mapping[str, bool] | None) -> dict[str, list[str]]:
+    """figure -> [target, met] for a run the targets are set for; nothing for any other run."""
+    if verdicts is None:
+        return {}
+    return {key: [f"{comparison} {_cell(bound)}", _cell(verdicts[key])] for key, (comparison, bound) in targets.items()}
+
+
+def _print_figures(title: str, figures: Mapping[str, Any], judged: Mapping[str, list[str]], targets_for: str) -> None:
+    """A table, one figure a row; the target and whether it is met in columns, when the run is the target's."""
+    rows = [[key, _cell(value), *judged.get(key, ["", ""])] for key, value in _flat(figures).items()]
+    header = ["figure", "measured", "target", "met"]
+    if not judged:
+        rows = [row[:2] for row in rows]
+        header = header[:2]
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    print(title)
+    for row in [header, *rows]:
+        print("  " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+    if not judged:
+        print(f"  (not judged against the targets: they are set for {targets_for})")
+
+
+def _without(data: Mapping[str, Any], *keys: str) -> dict[str, Any]:
+    return {key: value for key, value in data.items() if key not in keys}
+
+
+# --- the commands ---
+
+
 def _cmd_model_turn(args: argparse.Namespace) -> int:
     k = load_vehicle_params(args.vehicle).coefficients
+    _check_rpm("--rpm", args.rpm, k, args.vehicle)
+    _check_rudder(args.rudder, k, args.vehicle)
     t = steady_turn(k, args.rpm, math.radians(args.rudder))
     data: dict[str, object] = {
         "rpm": t.rpm,
@@ -55,6 +233,8 @@ def _cmd_model_turn(args: argparse.Namespace) -> int:
 
 def _cmd_model_step(args: argparse.Namespace) -> int:
     k = load_vehicle_params(args.vehicle).coefficients
+    _check_rpm("--rpm", args.rpm, k, args.vehicle)
+    _check_rpm("--from-rpm", args.from_rpm, k, args.vehicle)
     s = speed_step(k, args.rpm, args.from_rpm)
     data: dict[str, object] = {
         "from_rpm": s.from_rpm,
@@ -68,13 +248,17 @@ def _cmd_model_step(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_model(args: argparse.Namespace) -> int:
-    from autonomy.bench.model import run_model_bench
+    from autonomy.bench.model import DEFAULT, run_model_bench
 
-    r = run_model_bench(trajectories=args.trajectories, horizon_s=args.horizon, repeats=args.repeats)
-    data: dict[str, object] = dict(r.as_dict())
-    if args.json_file:
-        Path(args.json_file).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    _emit(data, False, f"batch RK4: {r.trajectories} trajectories x {r.horizon_s:g} s at {r.dt_s:g} s")
+    r = run_model_bench(trajectories=args.trajectories, horizon_s=args.horizon, repeats=args.repeats, quick=args.quick)
+    data = r.as_dict()
+    _write_json(args.json_file, data)
+    judged: dict[str, list[str]] = {}
+    if r.target_batch_s is not None:
+        judged["batch_s_median"] = [f"< {r.target_batch_s:g}", _cell(r.meets_target)]
+    title = f"batch RK4: {r.trajectories} trajectories x {r.horizon_s:g} s at {r.dt_s:g} s, median of {r.repeats} runs"
+    figures = _without(data, "trajectories", "horizon_s", "dt_s", "repeats", "target_batch_s", "meets_target")
+    _print_figures(title, figures, judged, f"{DEFAULT.trajectories} trajectories x {DEFAULT.horizon_s:g} s")
     return 0
 
 
@@ -124,20 +308,33 @@ def _table_info(m: dict[str, Any], directory: str) -> dict[str, object]:
 
 
 def _cmd_tables_info(args: argparse.Namespace) -> int:
-    from autonomy.lookup.store import read_manifest
+    from autonomy.lookup.store import MANIFEST, TableError, open_table_dir
 
-    m = read_manifest(Path(args.directory))
-    _emit(_table_info(m, args.directory), args.json, f"tables in {args.directory}")
+    # opened, not just read: every array is re-hashed, so a damaged table says so here too
+    stored = open_table_dir(args.directory)
+    try:
+        info = _table_info(stored.manifest, args.directory)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        # the arrays are intact, but the manifest lacks a figure an intact build records
+        raise TableError(
+            f"{Path(args.directory) / MANIFEST}: damaged or written by another rasauv: "
+            f"its build figures are incomplete ({type(exc).__name__}: {exc})"
+        ) from None
+    _emit(info, args.json, f"tables in {args.directory}")
     return 0
 
 
 def _cmd_tables_verify(args: argparse.Namespace) -> int:
-    from autonomy.lookup.spec import load_spec
+    from autonomy.lookup.spec import TableSpec, load_spec
     from autonomy.lookup.store import open_table_dir, read_manifest
 
     directory = Path(args.directory)
-    spec_path = args.spec or read_manifest(directory).get("spec_file")
-    spec = load_spec(spec_path) if spec_path and Path(spec_path).is_file() else None
+    spec: TableSpec | None
+    if args.spec:
+        spec = load_spec(args.spec)  # a spec asked for by name must exist: no silent checksums-only
+    else:
+        recorded = read_manifest(directory).get("spec_file")
+        spec = load_spec(recorded) if isinstance(recorded, str) and Path(recorded).is_file() else None
     open_table_dir(directory, spec)
     against = f" against {spec.path}" if spec else " (the spec it was built from is gone: checksums only)"
     print(f"{directory}: intact{against}")
@@ -150,12 +347,13 @@ def _cmd_bench_tables(args: argparse.Namespace) -> int:
 
         print(format_study(run_table_study()))
         return 0
-    from autonomy.bench.tables import run_tables_bench
+    from autonomy.bench.tables import TARGETS, run_tables_bench
 
     data = run_tables_bench(quick=args.quick)
-    if args.json_file:
-        Path(args.json_file).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    _emit(data, False, "look-up tables: build, interpolation, one candidate evaluation")
+    _write_json(args.json_file, data)
+    title = f"look-up tables of {data['spec']}: build, interpolation, one candidate evaluation"
+    figures = _without(data, "spec", "quick", "targets", "meets_target")
+    _print_figures(title, figures, _judged(TARGETS, data.get("meets_target")), "the default spec")
     return 0
 
 
@@ -170,72 +368,131 @@ def _cmd_bench_control(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
-    if args.json_file:
-        Path(args.json_file).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    _write_json(args.json_file, data)
     print(format_control_bench(data))
     return 0
 
 
 def _cmd_bench_ekf(args: argparse.Namespace) -> int:
-    from autonomy.bench.ekf import run_ekf_bench
+    from autonomy.bench.ekf import LEG_S, TARGETS, TRIALS, run_ekf_bench
 
     data = run_ekf_bench(trials=args.trials, quick=args.quick, jobs=args.jobs)
-    if args.json_file:
-        Path(args.json_file).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    _emit(data, False, f"navigation EKF: {data['trials']} Monte Carlo trials of a {data['leg_s']:g} s leg")
+    _write_json(args.json_file, data)
+    title = f"navigation EKF: {data['trials']} Monte Carlo trials of a {data['leg_s']:g} s leg"
+    figures = _without(data, "trials", "leg_s", "quick", "targets", "meets_target")
+    _print_figures(
+        title, figures, _judged(TARGETS, data.get("meets_target")), f"{TRIALS} trials of the {LEG_S:g} s leg"
+    )
     return 0
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rasauv", description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+# --- the parser ---
 
+if TYPE_CHECKING:  # the type add_subparsers returns: private, and generic only in the stubs
+    _Subparsers = argparse._SubParsersAction[argparse.ArgumentParser]
+
+
+def _package_version() -> str:
+    try:
+        return metadata.version("rasauv")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _add_json_file(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", dest="json_file", metavar="FILE", type=_output_file, help="also write the figures as JSON")
+
+
+def _add_jobs(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", type=_whole(1, MAX_JOBS), default=2, help=f"worker processes, 1 to {MAX_JOBS} (default 2)")
+
+
+def _add_model_parsers(sub: _Subparsers) -> None:
     model = sub.add_parser("model", help="manoeuvres of the vehicle model, to compare with sea trials")
     msub = model.add_subparsers(dest="manoeuvre", required=True, metavar="MANOEUVRE")
-    vehicle_help = "vehicle parameter file (TOML)"
     turn = msub.add_parser("turn", help="steady turn at a constant rpm and rudder angle")
-    turn.add_argument("--rpm", type=float, default=1500.0, help="propeller rate, rpm (default 1500)")
+    turn.add_argument(
+        "--rpm",
+        type=_positive("a steady turn needs thrust: rpm > 0"),
+        default=1500.0,
+        help="propeller rate, rpm, up to the vehicle's rpm_max (default 1500)",
+    )
     turn.add_argument(
         "--rudder",
-        type=float,
+        type=_number,
         default=13.6,
-        help="rudder angle, degrees, positive to starboard (default 13.6)",
+        help="rudder angle, degrees, positive to starboard, within the vehicle's max_deg (default 13.6)",
     )
-    turn.add_argument("--vehicle", default=str(DEFAULT_VEHICLE_FILE), help=vehicle_help)
+    turn.add_argument(
+        "--vehicle",
+        default=str(DEFAULT_VEHICLE_FILE),
+        help="vehicle parameter file (TOML); its limits bound --rpm and --rudder",
+    )
     turn.add_argument("--json", action="store_true", help="print JSON instead of a table")
     turn.set_defaults(func=_cmd_model_turn)
     step = msub.add_parser("step", help="speed response to an rpm step (time to 90 %% of the change)")
-    step.add_argument("--rpm", type=float, required=True, help="propeller rate after the step, rpm")
+    step.add_argument(
+        "--rpm",
+        type=_positive("a speed step needs rpm > 0"),
+        default=1500.0,
+        help="propeller rate after the step, rpm, up to the vehicle's rpm_max (default 1500)",
+    )
     step.add_argument(
         "--from-rpm",
-        type=float,
+        type=_non_negative("the rate before the step needs rpm >= 0 (0: from rest)"),
         default=0.0,
         help="steady propeller rate before the step, rpm (default 0: from rest)",
     )
-    step.add_argument("--vehicle", default=str(DEFAULT_VEHICLE_FILE), help=vehicle_help)
+    step.add_argument(
+        "--vehicle", default=str(DEFAULT_VEHICLE_FILE), help="vehicle parameter file (TOML); its limits bound the rates"
+    )
     step.add_argument("--json", action="store_true", help="print JSON instead of a table")
     step.set_defaults(func=_cmd_model_step)
+
+
+def _add_bench_parsers(sub: _Subparsers) -> None:
+    from autonomy.bench.control import CASES, ESTIMATORS
+    from autonomy.bench.ekf import QUICK_TRIALS, TRIALS
+    from autonomy.bench.model import DEFAULT, DT_S, QUICK
+    from autonomy.control import CONTROLLERS
 
     bench = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="BENCH")
     bm = bsub.add_parser("model", help="batch integration of the vehicle model (one core)")
-    bm.add_argument("--trajectories", type=int, default=10_000, help="batch size (default 10000)")
-    bm.add_argument("--horizon", type=float, default=10.0, help="seconds per trajectory (default 10)")
-    bm.add_argument("--repeats", type=int, default=5, help="runs; the median is reported (default 5)")
-    bm.add_argument("--json", dest="json_file", metavar="FILE", help="also write the figures as JSON")
+    bm.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{QUICK.trajectories} trajectories, {QUICK.repeats} runs: about a second, for a smoke test",
+    )
+    bm.add_argument(
+        "--trajectories",
+        type=_whole(1, MAX_TRAJECTORIES),
+        help=f"batch size, 1 to {MAX_TRAJECTORIES} (default {DEFAULT.trajectories}; {QUICK.trajectories} with --quick)",
+    )
+    bm.add_argument(
+        "--horizon",
+        type=_number_in(DT_S, MAX_HORIZON_S, "s"),
+        help=f"seconds per trajectory, {DT_S:g} (one step) to {MAX_HORIZON_S:g} (default {DEFAULT.horizon_s:g})",
+    )
+    bm.add_argument(
+        "--repeats",
+        type=_whole(1, MAX_REPEATS),
+        help=f"runs, 1 to {MAX_REPEATS}, of which the median is reported "
+        f"(default {DEFAULT.repeats}; {QUICK.repeats} with --quick)",
+    )
+    _add_json_file(bm)
     bm.set_defaults(func=_cmd_bench_model)
-    bt = bsub.add_parser("tables", help="table build time and size, interpolation rate, candidate evaluation")
-    bt.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
-    bt.add_argument("--study", action="store_true", help="build variants of the default spec side by side")
-    bt.add_argument("--json", dest="json_file", metavar="FILE", help="also write the figures as JSON")
-    bt.set_defaults(func=_cmd_bench_tables)
 
-    from autonomy.bench.control import CASES, ESTIMATORS
-    from autonomy.control import CONTROLLERS
+    bt = bsub.add_parser("tables", help="table build time and size, interpolation rate, candidate evaluation")
+    runs = bt.add_mutually_exclusive_group()
+    runs.add_argument("--quick", action="store_true", help="the small spec, for a smoke test")
+    runs.add_argument("--study", action="store_true", help="build variants of the default spec side by side")
+    _add_json_file(bt)
+    bt.set_defaults(func=_cmd_bench_tables)
 
     bc = bsub.add_parser("control", help="RAS-MPC, AS-MPC, both NMPCs and LOS+PID flown side by side")
     bc.add_argument("--quick", action="store_true", help="short legs, for a smoke test")
-    bc.add_argument("--json", dest="json_file", metavar="FILE", help="also write the figures as JSON")
+    _add_json_file(bc)
     bc.add_argument("--case", action="append", choices=list(CASES), help="only this case (repeatable; default all)")
     bc.add_argument(
         "--controller",
@@ -251,28 +508,34 @@ def _parser() -> argparse.ArgumentParser:
     )
     bc.add_argument(
         "--seeds",
-        type=int,
+        type=_whole(1, MAX_SEEDS),
         default=1,
-        help="fly each case with this many emulator seeds and report the means (default 1)",
+        help=f"fly each case with this many emulator seeds, 1 to {MAX_SEEDS}, and report the means (default 1)",
     )
     bc.set_defaults(func=_cmd_bench_control)
 
     be = bsub.add_parser("ekf", help="Monte Carlo of the navigation EKF on the emulated vehicle")
-    be.add_argument("--quick", action="store_true", help="4 short trials, for a smoke test")
-    be.add_argument("--trials", type=int, default=50, help="Monte Carlo trials (default 50)")
-    be.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    be.add_argument("--json", dest="json_file", metavar="FILE", help="also write the figures as JSON")
+    be.add_argument("--quick", action="store_true", help=f"{QUICK_TRIALS} short trials, for a smoke test")
+    be.add_argument(
+        "--trials",
+        type=_whole(1, MAX_TRIALS),
+        help=f"Monte Carlo trials, 1 to {MAX_TRIALS} (default {TRIALS}; {QUICK_TRIALS} with --quick)",
+    )
+    _add_jobs(be)
+    _add_json_file(be)
     be.set_defaults(func=_cmd_bench_ekf)
 
+
+def _add_tables_parsers(sub: _Subparsers) -> None:
     tables = sub.add_parser("tables", help="build, inspect and verify the look-up tables")
     tsub = tables.add_subparsers(dest="tables", required=True, metavar="ACTION")
     tb = tsub.add_parser("build", help="build the tables of a spec (default: tables/remus100.toml)")
     tb.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC_FILE), help="table build spec (TOML)")
     tb.add_argument("--out", help="output directory (default: tables/<name>/ beside the spec)")
-    tb.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    _add_jobs(tb)
     tb.add_argument("--quiet", action="store_true", help="no progress bar")
     tb.set_defaults(func=_cmd_tables_build)
-    ti = tsub.add_parser("info", help="what a built table holds")
+    ti = tsub.add_parser("info", help="what a built table holds (after checking it is intact)")
     ti.add_argument("directory", help="a built table directory")
     ti.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ti.set_defaults(func=_cmd_tables_info)
@@ -280,7 +543,29 @@ def _parser() -> argparse.ArgumentParser:
     tv.add_argument("directory", help="a built table directory")
     tv.add_argument("--spec", help="check against this spec (default: the one recorded in the manifest)")
     tv.set_defaults(func=_cmd_tables_verify)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rasauv",
+        description="Autonomy for REMUS 100 AUVs: the vehicle model, the look-up tables and their benchmarks.",
+    )
+    p.add_argument(
+        "--version", action="version", version=f"rasauv {_package_version()}", help="print the version and exit"
+    )
+    p.add_argument(
+        "--debug", action="store_true", help="on an internal error (a bug), show the traceback instead of one line"
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_model_parsers(sub)
+    _add_bench_parsers(sub)
+    _add_tables_parsers(sub)
     return p
+
+
+def _internal_error_line(exc: Exception) -> str:
+    message = " ".join(str(exc).split())  # one line, whatever the exception's text holds
+    return f"rasauv: internal error: {type(exc).__name__}: {message} (rerun with --debug for the traceback)"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -290,6 +575,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RasauvError as exc:
         print(f"rasauv: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("rasauv: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # anything that is not a RasauvError is a bug: say so in one line
+        if args.debug:
+            raise
+        print(_internal_error_line(exc), file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

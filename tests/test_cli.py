@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -27,6 +29,13 @@ def test_help_lists_the_subcommands(capsys: pytest.CaptureFixture[str]) -> None:
         ["model", "step", "--help"],
         ["bench", "--help"],
         ["bench", "model", "--help"],
+        ["bench", "tables", "--help"],
+        ["bench", "control", "--help"],
+        ["bench", "ekf", "--help"],
+        ["tables", "--help"],
+        ["tables", "build", "--help"],
+        ["tables", "info", "--help"],
+        ["tables", "verify", "--help"],
     ],
 )
 def test_every_subcommand_has_help(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
@@ -65,11 +74,11 @@ def test_bench_model_runs_and_writes_its_figures(tmp_path: object) -> None:
     assert main(["bench", "model", "--trajectories", "200", "--horizon", "1", "--repeats", "1", "--json", out]) == 0
     with open(out, encoding="utf-8") as fh:
         data = json.load(fh)
+    # no meets_target: the target is set for the default batch (tests/test_cli_input.py)
     assert {
         "batch_s_median",
         "ns_per_trajectory_step",
         "single_step_us_median",
-        "meets_target",
     } <= data.keys()
 
 
@@ -112,9 +121,17 @@ def test_tables_verify_fails_with_the_reason(tmp_path: object, capsys: pytest.Ca
     assert "control_cost.npy: contents differ" in capsys.readouterr().err
 
 
-def test_bench_tables_quick_produces_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["bench", "tables", "--quick"]) == 0
-    out = capsys.readouterr().out
+@pytest.fixture(scope="module")
+def bench_tables_quick_output() -> str:
+    """`bench tables --quick`, run once for the tests that read what it prints."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["bench", "tables", "--quick"]) == 0
+    return out.getvalue()
+
+
+def test_bench_tables_quick_produces_every_figure(bench_tables_quick_output: str) -> None:
+    out = bench_tables_quick_output
     for key in (
         "build_s",
         "size_mb",
@@ -123,3 +140,15 @@ def test_bench_tables_quick_produces_every_figure(capsys: pytest.CaptureFixture[
         "obstacle_field_300m_ms",
     ):
         assert key in out
+
+
+def test_bench_tables_quick_prints_a_table_not_a_dict(bench_tables_quick_output: str) -> None:
+    lines = bench_tables_quick_output.splitlines()
+    assert "{" not in bench_tables_quick_output and "targets" not in lines[1]
+    assert lines[1].split() == ["figure", "measured"]
+    assert all(len(line.split()) == 2 for line in lines[2:-1])  # a figure and its value, no verdict
+
+
+def test_bench_tables_quick_is_not_judged_against_the_targets(bench_tables_quick_output: str) -> None:
+    assert "meets_target" not in bench_tables_quick_output
+    assert "not judged against the targets" in bench_tables_quick_output.splitlines()[-1]

@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import root
 
 from vehicle_model.dynamics import saturate_command, state_derivative
 from vehicle_model.errors import InputError, RasauvError
@@ -73,6 +72,8 @@ def _steady_nu(k: ModelCoefficients, rpm: float, rudder_rad: float) -> np.ndarra
         s = approx.copy()
         s[3:6] = nu
         return state_derivative(s, cmd, k)[3:6]
+
+    from scipy.optimize import root  # here, not at import: it costs the command line 0.35 s to start
 
     sol = root(residual, approx[3:6], tol=1e-12)
     # Judged by the residual, not by sol.success: from a start that the simulation

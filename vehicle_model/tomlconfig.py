@@ -27,6 +27,12 @@ __all__ = ["FileSection", "Settings", "format_validation_error", "load_toml"]
 M = TypeVar("M", bound=BaseModel)
 
 
+def _shown(value: Any, limit: int = 80) -> str:
+    """A value as the message shows it: its repr, cut to ``limit`` characters (a whole table is not a hint)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def format_validation_error(path: Path | str, what: str, err: ValidationError) -> str:
     lines = [f"{path}: invalid {what}"]
     for e in err.errors():
@@ -34,7 +40,7 @@ def format_validation_error(path: Path | str, what: str, err: ValidationError) -
         if e["type"] == "extra_forbidden":
             lines.append(f"  [{key}] unknown key: not part of the schema (typo?)")
             continue
-        got = f" (got {e['input']!r})" if e["type"] != "missing" else ""
+        got = f" (got {_shown(e['input'])})" if e["type"] != "missing" else ""
         lines.append(f"  [{key}] {e['msg']}{got}")
     return "\n".join(lines)
 

@@ -16,11 +16,15 @@ are estimated better than their covariance says, which pulls it low),
 ``step_us_p50``/``step_us_p99`` (one predict + update) and
 ``rejected_outliers`` (with 1 % of DVL and GPS samples replaced by gross
 outliers: how many of them, and how many good samples, were rejected).
+
+The targets are set for the full run (TRIALS trials of the 10-minute leg);
+a quick run or another number of trials is not judged (no ``meets_target``).
 """
 
 from __future__ import annotations
 
 import math
+import operator
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -34,6 +38,7 @@ from autonomy.estimation import EkfConfig, NavigationEkf
 from autonomy.estimation.process import BIAS, CE, CN, PSI, X, Y
 from vehicle_model import (
     ActuatorCommand,
+    ConfigError,
     CurrentField,
     DvlFrame,
     EmulatedVehicle,
@@ -46,12 +51,30 @@ from vehicle_model import (
 )
 from vehicle_model.angles import wrap_pi
 
-__all__ = ["run_ekf_bench", "run_trial"]
+__all__ = ["QUICK_TRIALS", "TARGETS", "TRIALS", "run_ekf_bench", "run_trial"]
 
 ORIGIN = (41.1850, -8.7060)
 CURRENT_NE = (0.0, 0.2)
 LEG_S = 600.0
+QUICK_LEG_S = 120.0
+TRIALS = 50
+QUICK_TRIALS = 4
 AFTER_FIX_S = 10.0
+
+TARGETS: dict[str, tuple[str, float]] = {
+    "nees_in_bounds_fraction": (">=", 0.9),
+    "current_error_mps_after_120s": ("<=", 0.05),
+    "dr_error_percent_of_distance": ("<=", 1.0),
+    "gps_fix_error_m": ("<=", 3.0),
+}
+"""What the full run must show: figure -> (comparison, bound)."""
+
+
+_COMPARE = {"<": operator.lt, "<=": operator.le, ">=": operator.ge}
+
+
+def _meets(value: float, comparison: str, bound: float) -> bool:
+    return bool(_COMPARE[comparison](value, bound))
 
 
 @dataclass(frozen=True)
@@ -177,9 +200,12 @@ def _trial_job(args: tuple[int, float, float]) -> Trial:
     return run_trial(*args)
 
 
-def run_ekf_bench(trials: int = 50, quick: bool = False, jobs: int = 2) -> dict[str, Any]:
-    leg = 120.0 if quick else LEG_S
-    n = 4 if quick else trials
+def run_ekf_bench(trials: int | None = None, quick: bool = False, jobs: int = 2) -> dict[str, Any]:
+    """The Monte Carlo; ``trials`` not given is TRIALS, or QUICK_TRIALS short ones with ``quick``."""
+    leg = QUICK_LEG_S if quick else LEG_S
+    n = (QUICK_TRIALS if quick else TRIALS) if trials is None else trials
+    if n < 1 or jobs < 1:
+        raise ConfigError(f"bench ekf: trials and jobs must be >= 1, got {n} and {jobs}")
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         clean = list(pool.map(_trial_job, [(1000 + i, 0.0, leg) for i in range(n)]))
@@ -193,9 +219,10 @@ def run_ekf_bench(trials: int = 50, quick: bool = False, jobs: int = 2) -> dict[
     after = times >= min(120.0, leg / 2)
     c_err = np.concatenate([tr.current_error[:steps][after] for tr in clean])
     step_us = np.concatenate([tr.step_us for tr in clean])
-    return {
+    figures: dict[str, Any] = {
         "trials": n,
         "leg_s": leg,
+        "quick": quick,
         "nees_in_bounds_fraction": float(np.mean((nees >= lo) & (nees <= hi))),
         "nees_states": "x, y, psi (the pose the controller uses)",
         "nees_mean": float(np.mean(nees)),
@@ -215,10 +242,8 @@ def run_ekf_bench(trials: int = 50, quick: bool = False, jobs: int = 2) -> dict[
             "good_rejected": int(sum(tr.good_rejected for tr in dirty)),
         },
         "wall_s": time.perf_counter() - t0,
-        "targets": {
-            "nees_in_bounds_fraction": 0.9,
-            "current_error_mps_after_120s": 0.05,
-            "dr_error_percent_of_distance": 1.0,
-            "gps_fix_error_m": 3.0,
-        },
+        "targets": {key: bound for key, (_, bound) in TARGETS.items()},
     }
+    if not quick and n == TRIALS:
+        figures["meets_target"] = {key: _meets(figures[key], *target) for key, target in TARGETS.items()}
+    return figures

@@ -7,11 +7,14 @@
   put every end point in the leg frame and interpolate V there: the table
   work of one AS-MPC step, p50/p99/max over many random states.
 
-``--quick`` uses the small spec so the suite can run it in seconds.
+``--quick`` uses the small spec so the suite can run it in seconds; the
+targets are set for the default spec, so a quick run is not judged against
+them (no ``meets_target``).
 """
 
 from __future__ import annotations
 
+import operator
 import tempfile
 import time
 from pathlib import Path
@@ -25,9 +28,24 @@ from autonomy.lookup.frames import leg_frame
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE, load_spec
 from autonomy.lookup.tables import LookupTables
 
-__all__ = ["evaluation_times_ms", "run_tables_bench"]
+__all__ = ["TARGETS", "evaluation_times_ms", "run_tables_bench"]
 
 SMALL_SPEC_FILE = DEFAULT_SPEC_FILE.parent / "remus100-small.toml"
+
+TARGETS: dict[str, tuple[str, float]] = {
+    "build_s": ("<", 60.0),
+    "size_mb": ("<=", 50.0),
+    "interp_kuhn_3d_qps": (">=", 2e6),
+    "obstacle_field_300m_ms": ("<", 100.0),
+}
+"""What the default spec's run must show: figure -> (comparison, bound)."""
+
+
+_COMPARE = {"<": operator.lt, "<=": operator.le, ">=": operator.ge}
+
+
+def _meets(value: float, comparison: str, bound: float) -> bool:
+    return bool(_COMPARE[comparison](value, bound))
 
 
 def evaluation_times_ms(tables: LookupTables, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -59,8 +77,9 @@ def run_tables_bench(quick: bool = False) -> dict[str, Any]:
         evals = evaluation_times_ms(tables, 200 if quick else 3000, np.random.default_rng(0))
         del tables
     interp = run_interp_bench(n_queries=100_000 if quick else 1_000_000, repeats=3 if quick else 5)
-    return {
+    figures: dict[str, Any] = {
         "spec": spec.name,
+        "quick": quick,
         "build_s": build_s,
         "size_mb": manifest["total_bytes"] / 1e6,
         "candidates": manifest["sizes"]["candidates"],
@@ -71,10 +90,8 @@ def run_tables_bench(quick: bool = False) -> dict[str, Any]:
         "candidate_eval_ms_p50": float(np.percentile(evals, 50)),
         "candidate_eval_ms_p99": float(np.percentile(evals, 99)),
         "candidate_eval_ms_max": float(evals.max()),
-        "targets": {
-            "build_s": 60.0,
-            "size_mb": 50.0,
-            "interp_kuhn_3d_qps": 2e6,
-            "obstacle_field_300m_ms": 100.0,
-        },
+        "targets": {key: bound for key, (_, bound) in TARGETS.items()},
     }
+    if not quick:
+        figures["meets_target"] = {key: _meets(figures[key], *target) for key, target in TARGETS.items()}
+    return figures
