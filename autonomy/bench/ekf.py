@@ -24,7 +24,6 @@ a quick run or another number of trials is not judged (no ``meets_target``).
 from __future__ import annotations
 
 import math
-import operator
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -34,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
+from autonomy.bench.targets import Targets, meets_targets
 from autonomy.estimation import EkfConfig, NavigationEkf
 from autonomy.estimation.process import BIAS, CE, CN, PSI, X, Y
 from vehicle_model import (
@@ -61,20 +61,13 @@ TRIALS = 50
 QUICK_TRIALS = 4
 AFTER_FIX_S = 10.0
 
-TARGETS: dict[str, tuple[str, float]] = {
+TARGETS: Targets = {
     "nees_in_bounds_fraction": (">=", 0.9),
     "current_error_mps_after_120s": ("<=", 0.05),
     "dr_error_percent_of_distance": ("<=", 1.0),
     "gps_fix_error_m": ("<=", 3.0),
 }
 """What the full run must show: figure -> (comparison, bound)."""
-
-
-_COMPARE = {"<": operator.lt, "<=": operator.le, ">=": operator.ge}
-
-
-def _meets(value: float, comparison: str, bound: float) -> bool:
-    return bool(_COMPARE[comparison](value, bound))
 
 
 @dataclass(frozen=True)
@@ -245,5 +238,5 @@ def run_ekf_bench(trials: int | None = None, quick: bool = False, jobs: int = 2)
         "targets": {key: bound for key, (_, bound) in TARGETS.items()},
     }
     if not quick and n == TRIALS:
-        figures["meets_target"] = {key: _meets(figures[key], *target) for key, target in TARGETS.items()}
+        figures["meets_target"] = meets_targets(figures, TARGETS)
     return figures

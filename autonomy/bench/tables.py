@@ -14,7 +14,6 @@ them (no ``meets_target``).
 
 from __future__ import annotations
 
-import operator
 import tempfile
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from autonomy.bench.lookup_interp import run_interp_bench
+from autonomy.bench.targets import Targets, meets_targets
 from autonomy.lookup.build import build_tables
 from autonomy.lookup.frames import leg_frame
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE, load_spec
@@ -32,20 +32,13 @@ __all__ = ["TARGETS", "evaluation_times_ms", "run_tables_bench"]
 
 SMALL_SPEC_FILE = DEFAULT_SPEC_FILE.parent / "remus100-small.toml"
 
-TARGETS: dict[str, tuple[str, float]] = {
+TARGETS: Targets = {
     "build_s": ("<", 60.0),
     "size_mb": ("<=", 50.0),
     "interp_kuhn_3d_qps": (">=", 2e6),
     "obstacle_field_300m_ms": ("<", 100.0),
 }
 """What the default spec's run must show: figure -> (comparison, bound)."""
-
-
-_COMPARE = {"<": operator.lt, "<=": operator.le, ">=": operator.ge}
-
-
-def _meets(value: float, comparison: str, bound: float) -> bool:
-    return bool(_COMPARE[comparison](value, bound))
 
 
 def evaluation_times_ms(tables: LookupTables, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -93,5 +86,5 @@ def run_tables_bench(quick: bool = False) -> dict[str, Any]:
         "targets": {key: bound for key, (_, bound) in TARGETS.items()},
     }
     if not quick:
-        figures["meets_target"] = {key: _meets(figures[key], *target) for key, target in TARGETS.items()}
+        figures["meets_target"] = meets_targets(figures, TARGETS)
     return figures
