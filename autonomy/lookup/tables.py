@@ -306,12 +306,8 @@ class LookupTables:
         )
 
     def _commands(self, relative: NDArray[np.float64], base_rpm: float) -> NDArray[np.float64]:
-        k = self.coefficients
-        out = np.empty_like(relative)
-        np.multiply(relative[:, 0], base_rpm, out=out[:, 0])
-        np.clip(out[:, 0], k.rpm_min, k.rpm_max, out=out[:, 0])
-        out[:, 1] = relative[:, 1]
-        return out
+        # the build's rule, so a candidate's command online is the one its trajectory was built with
+        return self.spec.absolute_controls(base_rpm, self.coefficients, relative)
 
     def candidates(
         self,
