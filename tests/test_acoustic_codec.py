@@ -42,7 +42,7 @@ from bridge.records import MissionMode
 
 KEY = bytes(range(32))
 NAV = NavMessage(1500.3, 120.2, -33.7, 1.0, 1.5, 300.2, 7, NavHealth.SENSOR_FAULT)
-OBSTACLE = ObstacleMessage(150.0, -8.0, 18.0, 0.8)
+OBSTACLE = ObstacleMessage(150.0, -8.0, 18.0, 0.8, obstacle_id=37)
 MODE = ModeMessage(3, MissionMode.B, FormationPattern.TRANSVERSAL_LINE, 12.0, 0)
 SURFACE = SurfaceMessage(SurfaceEvent.REQUEST, 2, 120.0)
 ALL: tuple[AcousticMessage, ...] = (NAV, OBSTACLE, MODE, SURFACE)
@@ -85,7 +85,7 @@ def test_all_four_types_share_one_authenticated_rate_0_frame() -> None:
 def test_message_sizes_are_the_documented_bit_counts() -> None:
     assert {t: message_bits(t) for t in MessageType} == {
         MessageType.NAV: 91,
-        MessageType.OBSTACLE: 48,
+        MessageType.OBSTACLE: 54,
         MessageType.MODE: 27,
         MessageType.SURFACE: 15,
     }

@@ -13,10 +13,13 @@ from autonomy.obstacles.map import (
     ObstacleMapConfig,
     ObstacleSighting,
     angular_coverage,
+    fuse_circles,
+    holding_points,
     own_circle,
 )
 from autonomy.obstacles.passage import PassageWidth, PathRelation, passage_between, passages_along
 from autonomy.obstacles.points import PingBuffer, WorldPoints, ping_points
+from autonomy.obstacles.welzl import EnclosingCircle, smallest_enclosing_circle
 from autonomy.records import CircleObstacle, Estimate
 from bridge.errors import InputError
 from bridge.records import RangeFrame
@@ -271,10 +274,11 @@ def test_a_neighbours_sighting_merges_into_an_own_obstacle() -> None:
     rec = m.records()[0]
     assert rec.heard_from == (2,)
     assert rec.confidence > max(before.confidence, 0.6)
-    # The keep-clear circle holds the neighbour's (itself a keep-clear circle, not inflated again).
-    assert true_circle_inside(rec.center_ne_m, rec.keep_clear_radius_m, Circle((60.5, 20.5), 10.5)) <= 1e-6
-    # ... and grows by no more than the two disagree (before, the heard radius was inflated again: +1.4 m).
-    assert rec.keep_clear_radius_m < before.keep_clear_radius_m + 0.5
+    # The keep-clear circle lies between the two estimates (the neighbour's is a keep-clear circle already,
+    # not inflated again) and grows by no more than they disagree.
+    heard = (60.5, 20.5)
+    assert math.dist(rec.center_ne_m, heard) <= math.dist(before.center_ne_m, heard) + 1e-9
+    assert rec.keep_clear_radius_m < max(before.keep_clear_radius_m, 10.5) + 0.5
 
 
 def test_a_neighbours_newer_report_replaces_its_older_one() -> None:
@@ -282,12 +286,61 @@ def test_a_neighbours_newer_report_replaces_its_older_one() -> None:
     m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 0.0), 12.0, 0.4))
     m.add_sighting(ObstacleSighting(30.0, 2, (100.0, 0.0), 10.0, 0.5))
     (rec,) = m.records()
-    # The polygon sampled round a neighbour's circle circumscribes it: R / cos(pi / n).  The radius
-    # heard is the sender's keep-clear radius already: kept as it is, not inflated a second time.
-    assert rec.keep_clear_radius_m == pytest.approx(10.0 / math.cos(math.pi / 32))
+    # The radius heard is the sender's keep-clear radius already: kept as it is, not inflated a second time.
+    assert rec.keep_clear_radius_m == pytest.approx(10.0)
     assert rec.confidence == pytest.approx(0.5)
     assert rec.radius_m == pytest.approx(rec.keep_clear_radius_m - 2.0 * 1.0)  # k = 2, neighbour sigma 1 m
     assert not rec.own and rec.sightings == 2
+
+
+def test_a_senders_newer_report_that_moved_replaces_its_older_one_and_no_phantom_stays() -> None:
+    m = ObstacleMap(ObstacleMapConfig(safety_m=4.0))
+    m.add_sighting(ObstacleSighting(0.0, 3, (100.0, 0.0), 10.0, 0.5, obstacle_id=7))  # the rock, from vehicle 3
+    m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 25.0), 10.0, 0.1, obstacle_id=4))  # vehicle 2's first, poor look
+    assert len(m) == 2
+    # Vehicle 2's better estimate of its obstacle 4 lands on the rock: the phantom it made goes.
+    u = m.add_sighting(ObstacleSighting(30.0, 2, (101.0, 1.0), 10.5, 0.4, obstacle_id=4))
+    assert u.removed == (2,) and u.refined == (1,)
+    (rec,) = m.records()
+    assert rec.heard_from == (2, 3)
+
+
+def test_a_senders_report_that_moved_onto_nothing_keeps_its_obstacles_id() -> None:
+    m = ObstacleMap(ObstacleMapConfig(safety_m=4.0))
+    m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 0.0), 10.0, 0.1, obstacle_id=4))
+    u = m.add_sighting(ObstacleSighting(30.0, 2, (100.0, 30.0), 10.0, 0.4, obstacle_id=4))
+    assert u.created == () and u.removed == () and u.refined == (1,)
+    (rec,) = m.records()
+    assert rec.center_ne_m == pytest.approx((100.0, 30.0)) and rec.sightings == 2
+
+
+def test_estimates_fuse_by_confidence_weight_not_by_union() -> None:
+    """Paper-fig6's O2 (R 25) as three vehicles estimated it from arcs: centres 4 m apart, radii right."""
+    estimates = [
+        EnclosingCircle((299.6, 39.4), 26.5),
+        EnclosingCircle((300.0, 39.0), 27.0),
+        EnclosingCircle((299.5, 35.0), 25.5),
+    ]
+    fused = fuse_circles(estimates, [0.4, 0.13, 0.07])
+    union = smallest_enclosing_circle(np.concatenate([circle_points(c) for c in estimates]))
+    assert fused.radius_m == pytest.approx((0.4 * 26.5 + 0.13 * 27.0 + 0.07 * 25.5) / 0.6)
+    assert fused.center_ne_m == pytest.approx(
+        ((0.4 * 299.6 + 0.13 * 300.0 + 0.07 * 299.5) / 0.6, (0.4 * 39.4 + 0.13 * 39.0 + 0.07 * 35.0) / 0.6)
+    )
+    assert union.radius_m > fused.radius_m + 1.5
+
+
+def circle_points(c: EnclosingCircle, n: int = 360) -> np.ndarray:
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    return np.column_stack((c.center_ne_m[0] + c.radius_m * np.cos(a), c.center_ne_m[1] + c.radius_m * np.sin(a)))
+
+
+def test_the_fused_circle_still_holds_every_own_point_by_k_sigma() -> None:
+    pts = np.array([[0.0, 10.0], [10.0, 0.0], [0.0, -10.0]])
+    held = holding_points(EnclosingCircle((2.0, 0.0), 9.0), pts, np.full(3, 0.5), 2.0)
+    assert held.center_ne_m == (2.0, 0.0)
+    assert held.radius_m == pytest.approx(math.hypot(2.0, 10.0) + 1.0)
+    assert holding_points(EnclosingCircle((0.0, 0.0), 20.0), pts, np.full(3, 0.5), 2.0).radius_m == 20.0
 
 
 def test_a_far_sighting_is_a_new_obstacle_and_bumps_the_version() -> None:
@@ -302,13 +355,13 @@ def test_a_far_sighting_is_a_new_obstacle_and_bumps_the_version() -> None:
 
 def test_a_sighting_overlapping_two_obstacles_refines_the_nearest_and_merges_nothing() -> None:
     m = ObstacleMap(ObstacleMapConfig(safety_m=4.0))
-    m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 0.0), 5.0, 0.4))
-    m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 20.0), 5.0, 0.4))
+    m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 0.0), 5.0, 0.4, obstacle_id=1))
+    m.add_sighting(ObstacleSighting(0.0, 2, (100.0, 20.0), 5.0, 0.4, obstacle_id=2))
     # Overlaps both circles, centre nearer the second (9 m, inside its 10 m): it refines that one only.
     u = m.add_sighting(ObstacleSighting(1.0, 3, (100.0, 11.0), 10.0, 0.4))
     assert u.removed == () and u.refined == (2,) and u.created == ()
     first, second = m.records()
-    assert first.heard_from == (2,) and first.keep_clear_radius_m == pytest.approx(5.0 / math.cos(math.pi / 32))
+    assert first.heard_from == (2,) and first.keep_clear_radius_m == pytest.approx(5.0)
     assert second.heard_from == (2, 3)
 
 

@@ -13,26 +13,40 @@ Pipeline (DESIGN 5.7), one :meth:`ObstacleMap.tick` at a time::
       -> each obstacle's own circle: the least-squares circle of its own
          points (fit.py) when they cover under half its outline, else their
          smallest enclosing circle (welzl.py); see :func:`own_circle`
-      -> the keep-clear circle: that one inflated by k sigma, or the smallest
-         enclosing circle of it and of its neighbours' (keep-clear) circles.
+      -> the keep-clear circle: that one inflated by k sigma, or, with
+         neighbours' reports, the confidence-weighted mean of it and of
+         theirs, enlarged to hold the own points (see fuse_circles).
          Circles never merge obstacles; a neighbour's sighting refines the
          one obstacle with the nearest centre (see add_sighting)
 
-Merging is by union of points: an obstacle keeps its own returns (thinned to
+Own points merge by union: an obstacle keeps its own returns (thinned to
 their convex hull, which leaves the enclosing circle unchanged, since the
 smallest enclosing circle of a set is that of its hull, so memory stays
 bounded; the fit then sees the arc's outer points only, which biases a
-fitted surface outwards by about the range noise, the safe way) and, per
-neighbour, that neighbour's latest circle, as the
-``n = neighbour_perimeter_points`` vertices of the regular polygon
-circumscribed about it (on radius ``R / cos(pi / n)``: the polygon holds the
-disc, so any circle enclosing the vertices encloses the neighbour's disc;
-0.5 % larger for n = 32).  A fitted own circle joins them the same way (it
-claims the unseen far side too).  The map's circle therefore holds
-everything seen, own and heard.  A neighbour's newer report replaces its
-older one, so repeated noisy reports do not ratchet the circle up; what this
-vehicle shares is the circle of its own points only, so no report echoes
-back through a neighbour and grows.
+fitted surface outwards by about the range noise, the safe way).
+
+Neighbours' circles fuse by weight, not by union (:func:`fuse_circles`).  A
+neighbour's OBSTACLE is an estimate, not a surface point: a circle fitted to
+an arc seen from one side is off mostly along the sender's line of sight,
+and the smallest circle holding every vehicle's estimate grows with each
+one's error.  That union is what closed paper-fig6's thin passage: three
+vehicles' circles of O2 and O3, each within 0.3 m of the true radius but
+with centres up to 3 m apart, made circles 3.4 m and 3.8 m too large and the
+paper's criterion read -0.4 m where the truth is +6.2 m.  So the keep-clear
+circle is the confidence-weighted mean of the estimates (this vehicle's own
+keep-clear circle and each neighbour's latest), enlarged only as far as
+this vehicle's own points need: every own point stays inside by k times its
+own sigma.  Own returns are evidence and are never given up; a neighbour's
+circle is weighed.  What a neighbour saw of a side this vehicle has not is
+then kept clear of by the weighted circle, not the union; the vehicle that
+comes near that side sees it with its own range finder, and its own points
+then bind.
+
+Each neighbour's report carries its own id for the obstacle
+(:attr:`ObstacleSighting.obstacle_id`): the sender's newer report of it
+replaces the older one wherever it was filed, so an early, poor circle that
+matched no obstacle here (a phantom, heard-only rock) disappears once the
+sender's better estimate lands on the real one.
 
 Keep-clear radius (what the controller gets, as
 :class:`autonomy.records.CircleObstacle`)::
@@ -43,12 +57,12 @@ with ``R`` the enclosing radius, or for a fitted circle ``max |p - c_fit|``
 (every point seen stays inside: see :func:`own_circle`), ``sigma_p`` each
 point's 1-sigma uncertainty (points.py: the pose's position std when the
 ping was taken, range noise, heading error times range),
-``neighbour_sigma_m`` for points from a neighbour's circle (the two
-vehicles' navigation frames disagree by about that much), and
-``k = inflation_sigmas``.  The hull points are the ones that can define the
-circle, so their uncertainty is the circle's.  The vehicle's *current*
-position uncertainty is not added here: the RAS-MPC tube already widens by
-it (Estimate.position_std_m), and adding it twice would close thin passages.
+``neighbour_sigma_m`` for an obstacle heard of only (the two vehicles'
+navigation frames disagree by about that much), and ``k = inflation_sigmas``.
+The hull points are the ones that can define the circle, so their
+uncertainty is the circle's.  The vehicle's *current* position uncertainty
+is not added here: the RAS-MPC tube already widens by it
+(Estimate.position_std_m), and adding it twice would close thin passages.
 ``safety_m`` (d_s) is carried separately, as the controller expects.
 
 Confidence grows with sightings::
@@ -56,7 +70,7 @@ Confidence grows with sightings::
     c = 1 - (1 - c_own) prod_j (1 - c_j),    c_own = a (1 - 2^-n)
 
 with ``n`` this vehicle's own sightings of it (ticks in which it got new
-points), ``a`` the angular coverage of its own points about the circle's
+points), ``a`` the angular coverage of its own points about their own circle's
 centre (1 - the largest angular gap / 2 pi: how much of the outline the
 sweeps have seen; about the fitted centre of an arc seen from one side it
 is the arc's true share, 0.3 to 0.5 on paper-fig6's rocks), and
@@ -98,6 +112,7 @@ __all__ = [
     "ObstacleSighting",
     "angular_coverage",
     "combine_confidence",
+    "fuse_circles",
     "keep_clear_radius_m",
     "own_circle",
 ]
@@ -128,8 +143,13 @@ class ObstacleMapConfig:
             bare own circle (or a heard-only circle) refines the nearest one.
         range_std_m, heading_std_rad: per-ping noise for the point sigma.
         inflation_sigmas: k in R_keep = R + k sigma.
-        neighbour_sigma_m: sigma of points from a neighbour's circle.
-        neighbour_perimeter_points: points sampled on a neighbour's circle.
+        neighbour_sigma_m: sigma of an obstacle heard of only (its keep-clear
+            circle less k times this is its ``radius_m``).
+        neighbour_perimeter_points: vertices of the polygon that stands for
+            a neighbour's circle when two of its reports must be joined
+            (obstacles it saw apart that this map merged).
+        min_report_weight: the weight of a report of confidence 0 in the
+            fusion (a first sighting still counts, a little).
         pool_window_s: unassigned points older than this are forgotten.
         change_threshold_m: keep-clear changes below this do not bump the version.
         fit_arcs: model an arc seen over less than half the outline by its
@@ -150,6 +170,7 @@ class ObstacleMapConfig:
     inflation_sigmas: float = 2.0
     neighbour_sigma_m: float = 1.0
     neighbour_perimeter_points: int = 32
+    min_report_weight: float = 0.02
     pool_window_s: float = 10.0
     change_threshold_m: float = 0.25
     fit_arcs: bool = True
@@ -165,6 +186,7 @@ class ObstacleMapConfig:
         _positive("inflation_sigmas", self.inflation_sigmas, allow_zero=True)
         _positive("neighbour_sigma_m", self.neighbour_sigma_m, allow_zero=True)
         _positive("pool_window_s", self.pool_window_s)
+        _positive("min_report_weight", self.min_report_weight)
         _positive("change_threshold_m", self.change_threshold_m, allow_zero=True)
         _positive("fit_max_radius_m", self.fit_max_radius_m)
         _positive("fit_max_rms_m", self.fit_max_rms_m)
@@ -191,6 +213,8 @@ class ObstacleSighting:
     center_ne_m: tuple[float, float]
     radius_m: float
     confidence: float
+    obstacle_id: int = 0
+    """The sender's own id for the obstacle (modulo 64 on the wire): its newer report replaces this one."""
 
     def __post_init__(self) -> None:
         values = (self.t_s, *self.center_ne_m, self.radius_m, self.confidence)
@@ -252,6 +276,36 @@ def combine_confidence(confidences: FloatArray | list[float]) -> float:
     """c = 1 - prod (1 - c_i): the confidence that at least one sighting was right, if they were independent."""
     c = np.clip(np.asarray(confidences, dtype=np.float64), 0.0, 1.0)
     return float(1.0 - np.prod(1.0 - c))
+
+
+def fuse_circles(circles: list[EnclosingCircle], weights: list[float] | FloatArray) -> EnclosingCircle:
+    """The weighted mean of several estimates of one circle: centre and radius averaged with the same weights.
+
+    c = sum w_i c_i / sum w_i,   R = sum w_i R_i / sum w_i,   weights > 0.
+
+    Averaging radius and centre separately keeps an unbiased radius when the
+    estimates differ mainly in where they put the centre (arcs seen from
+    different sides); their union would add half the centres' spread to it.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if len(circles) == 0 or w.shape != (len(circles),) or not np.all(w > 0.0):
+        raise InputError(f"fuse_circles: expected one weight > 0 per circle, got {len(circles)} circles, weights {w}")
+    centres = np.array([c.center_ne_m for c in circles])
+    radii = np.array([c.radius_m for c in circles])
+    total = float(w.sum())
+    centre = (w @ centres) / total
+    return EnclosingCircle((float(centre[0]), float(centre[1])), float(w @ radii) / total)
+
+
+def holding_points(
+    circle: EnclosingCircle, points_ne_m: FloatArray, sigma_m: FloatArray, inflation_sigmas: float
+) -> EnclosingCircle:
+    """The circle, its radius grown (never shrunk) so that every point is inside by k times its own sigma."""
+    if points_ne_m.shape[0] == 0:
+        return circle
+    d = np.hypot(points_ne_m[:, 0] - circle.center_ne_m[0], points_ne_m[:, 1] - circle.center_ne_m[1])
+    need = float((d + inflation_sigmas * sigma_m).max())
+    return EnclosingCircle(circle.center_ne_m, max(circle.radius_m, need))
 
 
 def angular_coverage(points_ne_m: FloatArray, center_ne_m: tuple[float, float]) -> float:
@@ -335,7 +389,8 @@ class _Track:
     own_points: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
     own_sigma: FloatArray = field(default_factory=lambda: np.empty(0))
     own_sightings: int = 0
-    heard: dict[int, list[ObstacleSighting]] = field(default_factory=dict)
+    heard: dict[tuple[int, int], ObstacleSighting] = field(default_factory=dict)
+    """Each neighbour's latest report, by (sender id, the sender's obstacle id)."""
     sightings: int = 0
     circle: EnclosingCircle = field(default_factory=lambda: EnclosingCircle((0.0, 0.0), 0.0))
     keep: EnclosingCircle = field(default_factory=lambda: EnclosingCircle((0.0, 0.0), 0.0))
@@ -359,6 +414,7 @@ class ObstacleMap:
         self._buffer = PingBuffer(config.range_std_m, config.heading_std_rad)
         self._pool = WorldPoints.empty()
         self._tracks: dict[int, _Track] = {}
+        self._filed: dict[tuple[int, int], int] = {}  # (sender, its obstacle id) -> the track holding that report
         self._next_id = 1
         self._version = 0
 
@@ -424,22 +480,42 @@ class ObstacleMap:
         It matches a track when one circle's centre lies inside the other
         (centre distance < the larger keep-clear radius); of several, the
         nearest centre.  A sighting never merges two tracks: only points that
-        link do (see :meth:`tick`).  The sender's latest report of that
-        obstacle replaces its earlier one.
+        link do (see :meth:`tick`).  The sender's latest report of an
+        obstacle (same sender, same ``obstacle_id``) replaces its earlier
+        one, wherever that was filed: when the estimate moved onto another
+        obstacle, the track the old report alone made (heard of only, no
+        other report) goes, or takes the new report if it matches nothing
+        else, so that the obstacle keeps its id.
         """
+        key = (sighting.sender_id, sighting.obstacle_id)
+        old = self._tracks.get(self._filed.get(key, -1))
         track = self._track_matching(sighting.center_ne_m, sighting.radius_m)
         created: list[int] = []
         refined: list[int] = []
-        if track is not None:
+        removed: list[int] = []
+        if old is not None:
+            del old.heard[key]
+        if track is None:
+            if old is not None and not old.heard and old.own_points.shape[0] == 0:
+                track = old
+            else:
+                track = self._new_track(sighting.t_s)
+                created.append(track.obstacle_id)
+        if not created:
             refined.append(track.obstacle_id)
-        else:
-            track = self._new_track(sighting.t_s)
-            created.append(track.obstacle_id)
-        track.heard[sighting.sender_id] = [sighting]
+        track.heard[key] = sighting
+        self._filed[key] = track.obstacle_id
         track.sightings += 1
         track.last_seen_t_s = max(track.last_seen_t_s, sighting.t_s)
         self._refit(track)
-        return self._finish(created, refined, [])
+        if old is not None and old is not track:
+            if old.heard or old.own_points.shape[0]:
+                self._refit(old)
+                refined.append(old.obstacle_id)
+            else:
+                del self._tracks[old.obstacle_id]
+                removed.append(old.obstacle_id)
+        return self._finish(created, refined, removed)
 
     # ----------------------------------------------------------------- outputs
 
@@ -470,7 +546,11 @@ class ObstacleMap:
                 continue
             track.shared = shared
             own_conf = self._own_confidence(track)
-            out.append(ObstacleSighting(t_s, sender_id, shared.center_ne_m, shared.radius_m, own_conf))
+            out.append(
+                ObstacleSighting(
+                    t_s, sender_id, shared.center_ne_m, shared.radius_m, own_conf, obstacle_id=track.obstacle_id % 64
+                )
+            )
         return tuple(out)
 
     # --------------------------------------------------------------- internals
@@ -528,9 +608,10 @@ class ObstacleMap:
             target.own_points = np.concatenate([target.own_points, other.own_points])
             target.own_sigma = np.concatenate([target.own_sigma, other.own_sigma])
             target.own_sightings += other.own_sightings
-            for sender, reports in other.heard.items():
-                # Both were separate obstacles to that sender too: keep both reports.
-                target.heard.setdefault(sender, []).extend(reports)
+            for key, report in other.heard.items():
+                # Both were separate obstacles to that sender too: both reports are kept, by their own ids.
+                target.heard[key] = report
+                self._filed[key] = target.obstacle_id
             target.sightings += other.sightings
             target.first_seen_t_s = min(target.first_seen_t_s, other.first_seen_t_s)
             target.last_seen_t_s = max(target.last_seen_t_s, other.last_seen_t_s)
@@ -549,17 +630,20 @@ class ObstacleMap:
         self._refit(track)
 
     def _refit(self, track: _Track) -> None:
-        """The own points' circle (fitted or enclosing), then the keep-clear circle of it and the neighbours'.
+        """The own points' circle (fitted or enclosing), then the keep-clear circle fused with the neighbours'.
 
-        A neighbour's radius is already a keep-clear radius (its R + k sigma,
-        sigma with its position std), so it enters as it is: inflating it
-        again counted the same uncertainty twice.  The own circle enters
-        inflated by k times the own points' sigma.  ``circle`` is the
-        keep-clear circle less k ``sigma_m``.
+        A neighbour's radius is already a keep-clear radius (its R + k sigma),
+        so it enters as it is.  The own circle enters inflated by k times the
+        own points' sigma, weighted by this vehicle's own confidence; each
+        neighbour's by the confidence it reported (at least
+        ``min_report_weight``), its reports of obstacles this map merged
+        joined into their enclosing circle first (see the module docstring
+        for why a weighted mean and not the union).  The result holds every
+        own point by k times its sigma.  ``circle`` is the keep-clear circle
+        less k ``sigma_m``.
         """
         c = self.config
         k = c.inflation_sigmas
-        reports = [s for rs in track.heard.values() for s in rs]
         if track.own_points.shape[0]:
             track.own_circle, track.fitted = own_circle(track.own_points, c)
             track.sigma_m = float(track.own_sigma.max())
@@ -567,15 +651,24 @@ class ObstacleMap:
             track.own_circle, track.fitted = None, False
             track.sigma_m = c.neighbour_sigma_m
         own = track.own_circle
-        if own is not None and not reports:
-            track.circle = own
-            track.keep = EnclosingCircle(own.center_ne_m, keep_clear_radius_m(own.radius_m, track.sigma_m, k))
-            return
-        n = c.neighbour_perimeter_points
-        parts = [_perimeter(s.center_ne_m, s.radius_m, n) for s in reports]
+        estimates: list[EnclosingCircle] = []
+        weights: list[float] = []
         if own is not None:
-            parts.append(_perimeter(own.center_ne_m, keep_clear_radius_m(own.radius_m, track.sigma_m, k), n))
-        track.keep = smallest_enclosing_circle(np.concatenate(parts))
+            estimates.append(EnclosingCircle(own.center_ne_m, keep_clear_radius_m(own.radius_m, track.sigma_m, k)))
+            weights.append(max(self._own_confidence(track), c.min_report_weight))
+        by_sender: dict[int, list[ObstacleSighting]] = {}
+        for (sender, _), report in sorted(track.heard.items()):
+            by_sender.setdefault(sender, []).append(report)
+        for reports in by_sender.values():
+            if len(reports) == 1:
+                estimates.append(EnclosingCircle(reports[0].center_ne_m, reports[0].radius_m))
+            else:
+                n = c.neighbour_perimeter_points
+                parts = [_perimeter(r.center_ne_m, r.radius_m, n) for r in reports]
+                estimates.append(smallest_enclosing_circle(np.concatenate(parts)))
+            weights.append(max(max(r.confidence for r in reports), c.min_report_weight))
+        fused = estimates[0] if len(estimates) == 1 else fuse_circles(estimates, weights)
+        track.keep = holding_points(fused, track.own_points, track.own_sigma, k)
         track.circle = EnclosingCircle(track.keep.center_ne_m, max(track.keep.radius_m - k * track.sigma_m, 0.0))
 
     def _keep_clear(self, track: _Track) -> EnclosingCircle:
@@ -605,13 +698,13 @@ class ObstacleMap:
     @staticmethod
     def _own_confidence(t: _Track) -> float:
         """c_own = a (1 - 2^-n): coverage of the own points about the centre, times the sightings' factor."""
-        if t.own_sightings == 0:
+        if t.own_sightings == 0 or t.own_circle is None:
             return 0.0
-        return angular_coverage(t.own_points, t.circle.center_ne_m) * (1.0 - 0.5**t.own_sightings)
+        return angular_coverage(t.own_points, t.own_circle.center_ne_m) * (1.0 - 0.5**t.own_sightings)
 
     def _record(self, t: _Track) -> MappedObstacle:
         own_conf = self._own_confidence(t)
-        latest = [max(reports, key=lambda s: s.t_s).confidence for reports in t.heard.values()]
+        latest = [report.confidence for report in t.heard.values()]
         conf = combine_confidence([own_conf, *latest])
         return MappedObstacle(
             obstacle_id=t.obstacle_id,
@@ -624,7 +717,7 @@ class ObstacleMap:
             first_seen_t_s=t.first_seen_t_s,
             last_seen_t_s=t.last_seen_t_s,
             own=t.own_points.shape[0] > 0,
-            heard_from=tuple(sorted(t.heard)),
+            heard_from=tuple(sorted({sender for sender, _ in t.heard})),
             fitted=t.fitted,
         )
 

@@ -4,8 +4,11 @@ DESIGN 5.7 in the loop's terms:
 
 - every range ping goes into the map with the estimate of its time;
   neighbours' OBSTACLE messages are merged in as sightings, and this
-  vehicle shares its own (each obstacle when first characterised, again when
-  it grew or moved, at most every ``share_every_s``);
+  vehicle shares its own: each obstacle when first characterised, again at
+  once when its circle moved or changed radius by more than
+  ``reshare_change_m`` (either way: a first look's circle is often too big,
+  and a neighbour must not keep it) or its confidence rose by
+  ``reshare_confidence``, and otherwise at most every ``share_every_s``;
 - in A, an obstacle not yet decided on that lies ahead of the formation and
   within reach of it raises OBSTACLE_IN_RANGE;
 - in B, after ``characterise_s`` of sweeping in the transversal line, the
@@ -14,7 +17,10 @@ DESIGN 5.7 in the loop's terms:
   _BLOCKED; the obstacles seen are then decided on;
 - in C, PASSAGE_CLEARED once the virtual point is ``clear_margin_m`` past the
   thin passage's gate plus the formation's length;
-- in every mode, while an obstacle blocks the vehicle's own leg, the
+- on the path (A, B, C) the whole formation shifts across it round what
+  the map holds (:mod:`autonomy.obstacles.corridor`), recomputed when the
+  map or the pattern's width changes;
+- in every mode, while an obstacle still blocks the vehicle's own leg, the
   controller gets the detour field round what blocks it
   (:mod:`autonomy.obstacles.detour`), rebuilt when what blocks it changes.
 """
@@ -24,10 +30,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from autonomy.control.path import Path
 from autonomy.control.types import LegReference
 from autonomy.lookup.obstacle_field import TravelTimeField
 from autonomy.mission import MissionEvent
 from autonomy.obstacles import ObstacleMap, ObstacleMapConfig, ObstacleSighting, passages_along
+from autonomy.obstacles.corridor import LateralShift, lateral_shift
 from autonomy.obstacles.detour import blocking_obstacles, detour_field
 from autonomy.obstacles.passage import Passage, PassageWidth
 from autonomy.records import CircleObstacle, Estimate
@@ -51,6 +59,8 @@ class AvoidanceConfig:
     vehicle_margin_m: float = 2.0
     clear_margin_m: float = 15.0
     share_every_s: float = 60.0
+    reshare_change_m: float = 1.0
+    reshare_confidence: float = 0.2
     lookahead_m: float = 40.0
     """The leg ahead within which an obstacle blocks it (the controller's leg_clear_lookahead_m)."""
     field_every_s: float = 5.0
@@ -65,12 +75,14 @@ class Avoidance:
         self.config = config
         self.map = ObstacleMap(ObstacleMapConfig(safety_m=config.safety_m))
         self._decided: set[int] = set()
-        self._shared: dict[int, tuple[float, float, float]] = {}  # id -> (t, radius, confidence) last sent
+        self._shared: dict[int, ObstacleSighting] = {}  # own obstacle id (mod 64) -> what was last sent
         self._characterising_since: float | None = None
         self._thin: Passage | None = None
         self._field: TravelTimeField | None = None
         self._field_key: tuple[tuple[float, float, float], ...] = ()
         self._field_t = -math.inf
+        self._shift: LateralShift | None = None
+        self._shift_key: tuple[int, float] | None = None
 
     # ------------------------------------------------------------ inputs
 
@@ -80,7 +92,12 @@ class Avoidance:
     def heard(self, message: ObstacleMessage, source_id: int, t_s: float) -> None:
         self.map.add_sighting(
             ObstacleSighting(
-                t_s, source_id, (message.centre_x_m, message.centre_y_m), message.radius_m, message.confidence
+                t_s,
+                source_id,
+                (message.centre_x_m, message.centre_y_m),
+                message.radius_m,
+                message.confidence,
+                obstacle_id=message.obstacle_id,
             )
         )
 
@@ -88,15 +105,19 @@ class Avoidance:
         """Fold this tick's pings into the map; the OBSTACLE messages to send."""
         self.map.tick(t_s)
         out = []
+        cfg = self.config
         for s in self.map.sightings_to_share(self.id, t_s):
-            key = _key(s.center_ne_m)
-            last = self._shared.get(key)
-            fresh = last is None or t_s - last[0] >= self.config.share_every_s
-            grew = last is not None and (s.radius_m > last[1] + 1.0 or s.confidence > last[2] + 0.2)
-            if fresh or grew:
-                self._shared[key] = (t_s, s.radius_m, s.confidence)
+            last = self._shared.get(s.obstacle_id)
+            if last is None or t_s - last.t_s >= cfg.share_every_s or _changed(last, s, cfg):
+                self._shared[s.obstacle_id] = s
                 out.append(
-                    ObstacleMessage(s.center_ne_m[0], s.center_ne_m[1], min(s.radius_m, 500.0), min(s.confidence, 1.0))
+                    ObstacleMessage(
+                        s.center_ne_m[0],
+                        s.center_ne_m[1],
+                        min(s.radius_m, 500.0),
+                        min(s.confidence, 1.0),
+                        obstacle_id=s.obstacle_id,
+                    )
                 )
         return out
 
@@ -170,6 +191,16 @@ class Avoidance:
             return MissionEvent.PASSAGE_BLOCKED
         return MissionEvent.PASSAGE_WIDE
 
+    # ------------------------------------------------------------ the formation's way round
+
+    def shift(self, path: Path, half_width_m: float) -> LateralShift | None:
+        """The formation's lateral shift round the map's obstacles for a pattern of this half width (cached)."""
+        key = (self.map.version, round(2.0 * half_width_m) / 2.0)
+        if key != self._shift_key:
+            self._shift_key = key
+            self._shift = lateral_shift(path, self.obstacles, key[1], margin_m=self.config.vehicle_margin_m)
+        return self._shift
+
     # ------------------------------------------------------------ the detour
 
     def field(self, estimate: Estimate, leg: LegReference, t_s: float) -> TravelTimeField | None:
@@ -194,6 +225,12 @@ class Avoidance:
         return self._field
 
 
-def _key(center_ne_m: tuple[float, float]) -> int:
-    """A sighting's identity for the share schedule: its centre on a 10 m grid."""
-    return hash((round(center_ne_m[0] / 10.0), round(center_ne_m[1] / 10.0)))
+def _changed(last: ObstacleSighting, now: ObstacleSighting, config: AvoidanceConfig) -> bool:
+    """Whether a neighbour holding ``last`` would be misled enough to be told ``now`` before the schedule."""
+    moved = math.dist(last.center_ne_m, now.center_ne_m)
+    resized = abs(now.radius_m - last.radius_m)
+    return (
+        moved > config.reshare_change_m
+        or resized > config.reshare_change_m
+        or now.confidence > last.confidence + config.reshare_confidence
+    )

@@ -227,6 +227,7 @@ SCHEMAS: dict[MessageType, MessageSchema] = {
             Field("centre_y_m", -POSITION_LIMIT_M, POSITION_LIMIT_M, 0.5),
             Field("radius_m", 0.0, 511.5, 0.5),
             Field("confidence", 0.0, 1.0, 1.0 / 15),
+            Field("obstacle_id", 0, 63, 1, convert=_as_int),
         ),
     ),
     MessageType.MODE: MessageSchema(

@@ -93,6 +93,9 @@ class ObstacleMessage:
     radius_m: float
     confidence: float
     """0..1: how much of the obstacle the sender's sweeps have seen."""
+    obstacle_id: int = 0
+    """The sender's own id for the obstacle, modulo 64: a receiver replaces the sender's earlier report of the
+    same obstacle with this one even when the circle moved (an improved estimate is not a second rock)."""
 
 
 @dataclass(frozen=True)
