@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -198,6 +198,8 @@ class SlotReference:
     heading_rad: float
     ahead_ne_m: Offset
     lookahead_s: float
+    ahead_offset_m: Offset | None = None
+    """The slot's (along, cross) at the lookahead; None: as now."""
 
     @property
     def speed_mps(self) -> float:
@@ -214,17 +216,29 @@ def slot_reference(
     t_s: float,
     lookahead_s: float = 4.0,
     frame: OffsetFrame = OffsetFrame.ALONG_PATH,
+    shift: Callable[[float], float] | None = None,
 ) -> SlotReference:
-    """This vehicle's slot at ``t_s``, from its progress state (extrapolated to ``t_s``) and the formation."""
+    """This vehicle's slot at ``t_s``, from its progress state (extrapolated to ``t_s``) and the formation.
+
+    ``shift(s)`` (m, to starboard) moves every slot across the path by the
+    same amount where its own arc length is ``s``: the formation's way round
+    obstacles (autonomy/obstacles/corridor.py).  It is added to the slot's
+    cross offset, so ``offset_m`` includes it.
+    """
     if not (math.isfinite(lookahead_s) and lookahead_s > 0.0):
         raise InputError(f"lookahead_s must be finite and > 0, got {lookahead_s}")
+
+    def offset_at(sigma_m: float, t: float) -> Offset:
+        a, c = formation.offset_at(vehicle_id, t)
+        return (a, c) if shift is None else (a, c + shift(sigma_m + a))
+
     sigma = progress.sigma_at(t_s)
-    offset = formation.offset_at(vehicle_id, t_s)
+    offset = offset_at(sigma, t_s)
     point, psi = slot_point_ne_m(path, sigma, offset, frame)
-    ahead, _ = slot_point_ne_m(
-        path, progress.sigma_at(t_s + lookahead_s), formation.offset_at(vehicle_id, t_s + lookahead_s), frame
-    )
-    return SlotReference(t_s, sigma, offset, point, psi, ahead, lookahead_s)
+    sigma_ahead = progress.sigma_at(t_s + lookahead_s)
+    offset_ahead = offset_at(sigma_ahead, t_s + lookahead_s)
+    ahead, _ = slot_point_ne_m(path, sigma_ahead, offset_ahead, frame)
+    return SlotReference(t_s, sigma, offset, point, psi, ahead, lookahead_s, offset_ahead)
 
 
 def slot_leg_index(path: Path, leg_index: int, x_m: float, y_m: float, speed_mps: float, turn_in_s: float = 1.0) -> int:
@@ -250,10 +264,20 @@ def slot_leg_reference(path: Path, leg_index: int, ref: SlotReference) -> LegRef
     start, end = w_i + c n_i, w_{i+1} + c n_i; along = (p - start) . t_i, and
     the speed the secant of that over the lookahead (round a corner the
     slot's progress along the new leg is not uniform).
+
+    While the slot moves across the path (the formation's shift round an
+    obstacle ramping in or out, or a pattern change), the leg is tilted to
+    the slot's own track instead: from the slot's point, at the angle
+    atan(dc / da) to the leg (dc, da the change of its cross and along
+    offsets plus the virtual point's travel over the lookahead; at most
+    45 degrees), at the chord speed.  A leg kept parallel would step
+    sideways under the controller every tick.
     """
     if not 0 <= leg_index < path.n_legs:
         raise InputError(f"leg_index must be in 0..{path.n_legs - 1}, got {leg_index}")
     psi = float(_leg_headings_rad(path)[leg_index])
+    if ref.ahead_offset_m is not None and abs(ref.ahead_offset_m[1] - ref.offset_m[1]) > _TILT_MIN_M:
+        return _tilted_leg(psi, ref)
     shift = offset_to_ne_m(psi, 0.0, ref.offset_m[1])
     w0, w1 = path.waypoints_ne_m[leg_index], path.waypoints_ne_m[leg_index + 1]
     start = (w0[0] + float(shift[0]), w0[1] + float(shift[1]))
@@ -266,6 +290,24 @@ def slot_leg_reference(path: Path, leg_index: int, ref: SlotReference) -> LegRef
     now = along(ref.point_ne_m)
     speed = (along(ref.ahead_ne_m) - now) / ref.lookahead_s
     return LegReference(start_ne_m=start, end_ne_m=end, along_m=now, t_s=ref.t_s, speed_mps=speed)
+
+
+_TILT_MIN_M = 0.05
+"""A cross change over the lookahead below this (m) leaves the leg parallel to the path."""
+_TILTED_LEG_M = 200.0
+
+
+def _tilted_leg(psi: float, ref: SlotReference) -> LegReference:
+    """The leg along the slot's own track while its cross offset changes (slot_leg_reference)."""
+    assert ref.ahead_offset_m is not None
+    dc = ref.ahead_offset_m[1] - ref.offset_m[1]
+    chord = ref.speed_mps * ref.lookahead_s
+    da = math.sqrt(max(chord * chord - dc * dc, 0.0))
+    tilt = math.atan2(dc, da) if da > abs(dc) else math.copysign(math.pi / 4.0, dc)
+    heading = psi + tilt
+    start = ref.point_ne_m
+    end = (start[0] + _TILTED_LEG_M * math.cos(heading), start[1] + _TILTED_LEG_M * math.sin(heading))
+    return LegReference(start_ne_m=start, end_ne_m=end, along_m=0.0, t_s=ref.t_s, speed_mps=ref.speed_mps)
 
 
 # ---------------------------------------------------------------- progress coordination
@@ -389,17 +431,19 @@ def step_progress(
     """The progress state at ``t_s``: sigma advanced at the previous speed, then the speed re-decided.
 
     sigma(t) = sigma(t_prev) + v_prev (t - t_prev), kept within ``leash_m``
-    of ``measured_m`` (when given) and in [0, path_length_m]; then v from
+    of ``measured_m`` (when given) and not past ``path_length_m``; then v from
     :func:`coordinated_speed_mps` on the consensus error at t (0 once the
     virtual point has reached the end).  ``reports`` may include this
-    vehicle's own (``own_id``), which is skipped.
+    vehicle's own (``own_id``), which is skipped.  sigma may be negative: a
+    formation launched short of the first waypoint starts from where it is
+    (the path extends straight back from its start, path_point_ne_m).
     """
     if not (math.isfinite(t_s) and t_s >= state.t_s):
         raise InputError(f"progress time must be finite and not go back: {state.t_s} -> {t_s}")
     sigma = state.sigma_at(t_s)
     if measured_m is not None and config.leash_m is not None:
         sigma = min(max(sigma, measured_m - config.leash_m), measured_m + config.leash_m)
-    sigma = min(max(sigma, 0.0), path_length_m)
+    sigma = min(sigma, path_length_m)
     if sigma >= path_length_m:
         return ProgressState(t_s, sigma, 0.0)
     error, _ = consensus_error_m(sigma, reports, t_s, config.max_age_s, own_id)

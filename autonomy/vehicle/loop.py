@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autonomy.control import ControlContext, Controller, make_controller
+from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.control.path import Path, corner_radius_m
 from autonomy.control.types import ControlDecision, LegReference
@@ -79,6 +80,8 @@ from autonomy.mission import (
     start_mission,
     unwrap_seq,
 )
+from autonomy.mission.automaton import assembling
+from autonomy.obstacles.corridor import LateralShift
 from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
 from bridge.acoustic.mac import air_time_s
@@ -109,6 +112,8 @@ __all__ = ["VehicleLoop", "VehicleSetup", "VehicleTick"]
 
 _SUBMERGED_MODES = frozenset({MissionMode.LOITER, MissionMode.A, MissionMode.B, MissionMode.C})
 _STOPPED_MODES = frozenset({MissionMode.IDLE, MissionMode.RECOVERY, MissionMode.ABORT})
+_PATH_MODES = frozenset({MissionMode.A, MissionMode.B, MissionMode.C})
+"""Modes in which the formation follows the path, and so shifts round obstacles as one."""
 HOLD_SPEED_MPS = 0.3
 """Below this the slot reference counts as still."""
 HOLD_RADIUS_M = 5.0
@@ -165,10 +170,13 @@ class VehicleSetup:
     controller_settings: ControllerSettings = DEFAULT_SETTINGS
     coordination: CoordinationConfig = field(default_factory=lambda: CoordinationConfig(leash_m=5.0))
     """A short leash: the virtual point waits for a vehicle that is slow to start or held back."""
-    ready_tolerance_m: float = 6.0
+    ready_tolerance_m: float = 3.0
     """FORMATION_READY: this vehicle within this distance of its slot."""
     start_ramp_s: float = 40.0
     """The virtual point's speed ramps up over this after the start: vehicles start from rest."""
+    ready_speed_fraction: float = 0.9
+    """FORMATION_READY also needs the vehicle at this fraction of the path speed: the formation is
+    assembled once it flies, not while the vehicles still spin up from rest (about a minute)."""
     acoustic_bitrate_bps: float = 80.0
     transmit_s: float = 20.0
     range_finder_m: float = 60.0
@@ -268,6 +276,12 @@ class VehicleLoop:
             self.log.log_obstacles(t_s, self.avoid.obstacles)
         if not self._started:
             self._started = True
+            # The formation starts where the vehicles are: the virtual point's progress is the one this
+            # vehicle's launch position implies, not the path's start.  Launched in formation a few metres
+            # short of it, the slots would otherwise sit that far ahead, held there by the leash for the
+            # whole spin-up (5 m of slot error over paper-fig6's first minute).
+            along = self.formation.offset_at(self.id, t_s)[0]
+            self.progress = ProgressState(t_s, measured_progress_m(self.path, est.x_m, est.y_m, along), 0.0)
             self._raise(MissionEvent.START, t_s)
         for event in self._events(t_s, est):
             self._raise(event, t_s)
@@ -374,7 +388,9 @@ class VehicleLoop:
         mode = self.mode
         if self._health is Health.FAILED:
             events.append(MissionEvent.FAULT)
-        if mode is MissionMode.LOITER and self._slot_error_m(t_s, est) < self.setup.ready_tolerance_m:
+        at_speed = est.u_mps >= self.setup.ready_speed_fraction * self.setup.speed_mps
+        ready = (not self._assembling() or at_speed) and self._slot_error_m(t_s, est) < self.setup.ready_tolerance_m
+        if mode is MissionMode.LOITER and ready:
             events.append(MissionEvent.FORMATION_READY)
         if self._surfacings and t_s >= self._surfacings[0][0]:
             self._surfacing_vehicle = self._surfacings[0][1]
@@ -442,7 +458,9 @@ class VehicleLoop:
         elif kind is ActionKind.RESTORE_PATTERN:
             self._set_pattern(self.setup.pattern, t_s)
         elif kind is ActionKind.LOITER_HERE:
-            self._running = False
+            # The start's LOITER assembles the formation on the move: vehicles launched at rest cannot
+            # circle a slot, so their slots set off along the path and they spin up into them.
+            self._running = self._assembling()
         elif kind is ActionKind.RESUME_PATH:
             self._running = True
         elif kind is ActionKind.SURFACE:
@@ -464,13 +482,35 @@ class VehicleLoop:
 
     # ------------------------------------------------------------ 4-6: steer
 
+    def _shift(self, t_s: float) -> LateralShift | None:
+        """The formation's shift round the mapped obstacles, for the width of the pattern it is becoming.
+
+        Not the wider of that and the blend's: in C the triangle (or the transversal line of B) narrows
+        into the longitudinal line before the thin passage (the decision comes a pattern transition's
+        travel ahead of it), and sized for the wider pattern the shift would take the whole formation
+        round the outside instead.
+        """
+        return self.avoid.shift(self.path, self._extents[self.formation.pattern][1])
+
+    def _assembling(self) -> bool:
+        """In the LOITER that assembles the formation at the start (not an operator's hold or a wait)."""
+        return self.mode is MissionMode.LOITER and assembling(self.mission.automaton, self._context())
+
     def _slot_error_m(self, t_s: float, est: Estimate) -> float:
         ref = slot_reference(self.path, self.formation, self.id, self.progress, t_s)
         return math.hypot(est.x_m - ref.point_ne_m[0], est.y_m - ref.point_ne_m[1])
 
     def _steer(self, t_s: float, est: Estimate) -> tuple[tuple[float, float], ControlDecision | None]:
         mode = self.mode
-        nominal = self.setup.speed_mps if self._running and mode in _SUBMERGED_MODES else 0.0
+        # At the end of the path each vehicle surfaces when D reaches it, up to a TDMA cycle after the
+        # coordinator's: one that stopped its propeller at once would be run into by the others, still
+        # flying their slots in A.  So it keeps flying its slot on the way up and stops once surfaced.
+        flying_up = (
+            mode is MissionMode.D
+            and self.mission.automaton.resume is MissionMode.RECOVERY
+            and self._depth is not DepthState.SURFACED
+        )
+        nominal = self.setup.speed_mps if self._running and (mode in _SUBMERGED_MODES or flying_up) else 0.0
         if nominal > 0.0:
             if self._running_since is None:
                 self._running_since = t_s
@@ -492,14 +532,20 @@ class VehicleLoop:
         )
         if nominal == 0.0:
             self.progress = ProgressState(t_s, self.progress.sigma_m, 0.0)
-        slot = slot_reference(self.path, self.formation, self.id, self.progress, t_s)
-        if mode in _STOPPED_MODES or mode is MissionMode.D or self._depth is not DepthState.SUBMERGED:
-            self._command = ActuatorCommand(t_s, 0.0, 0.0)
+        shift = self._shift(t_s) if mode in _PATH_MODES else None
+        slot = slot_reference(
+            self.path, self.formation, self.id, self.progress, t_s, shift=None if shift is None else shift.at
+        )
+        stopped = mode in _STOPPED_MODES or mode is MissionMode.D or self._depth is not DepthState.SUBMERGED
+        if stopped and not flying_up:
+            # Stopped at the surface the fins are neutral; coasting up (D) the rudder holds the path's heading.
+            rudder = 0.0 if mode in _STOPPED_MODES else coast_rudder_rad(est, slot.heading_rad, self._k.rudder_max_rad)
+            self._command = ActuatorCommand(t_s, 0.0, rudder)
             self.board.send(self._command)
             return slot.point_ne_m, None
         self._leg = slot_leg_index(self.path, self._leg, est.x_m, est.y_m, est.u_mps)
         leg = slot_leg_reference(self.path, self._leg, slot)
-        if mode is MissionMode.LOITER:
+        if mode is MissionMode.LOITER and not self._assembling():
             leg = loiter_leg(slot.point_ne_m, t_s)
         elif leg.speed_mps < HOLD_SPEED_MPS:
             # The slot is (nearly) still: at the end of the path, or held. An AUV cannot hover, so it
@@ -508,7 +554,7 @@ class VehicleLoop:
             h = leg.heading_rad
             short_m = (slot.point_ne_m[0] - est.x_m) * math.cos(h) + (slot.point_ne_m[1] - est.y_m) * math.sin(h)
             if short_m < HOLD_RADIUS_M:
-                self._command = ActuatorCommand(t_s, 0.0, 0.0)
+                self._command = ActuatorCommand(t_s, 0.0, coast_rudder_rad(est, h, self._k.rudder_max_rad))
                 self.board.send(self._command)
                 return slot.point_ne_m, None
             leg = LegReference(leg.start_ne_m, leg.end_ne_m, leg.along_m, leg.t_s, 0.8)

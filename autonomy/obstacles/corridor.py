@@ -1,0 +1,172 @@
+"""The formation's way round obstacles: one lateral shift of the whole pattern along the path.
+
+Each vehicle detouring on its own (detour.py's field round what blocks its
+own leg) keeps the vehicle off the rock but not in formation: on
+paper-fig6 two of the triangle's vehicles swung round O1 the same way and
+met (0.3 m), and the slot error in A reached 23 m.  So the formation moves
+as one: every slot is shifted by the same distance across the path,
+
+    slot(sigma) = P(sigma + a) + (c + s(sigma + a)) n(sigma + a),
+
+with ``s`` the shift profile computed here from the map (the formation
+layer adds it, formation/reference.py).  Every vehicle computes ``s`` from
+its own map; the maps agree to about a metre once sightings are shared
+(map.py's fusion), so the slots do too.
+
+The profile, on a grid of path arc length sigma (``step_m``):
+
+1. At each sigma the line across the path at P(sigma) (along the normal n)
+   is blocked where it comes within ``rho = R_keep + d_s + w`` of an
+   obstacle's centre C, ``w`` the pattern's half width plus half a
+   vehicle's margin (passage.py's criterion spends the margin once across
+   the gap, so a passage it calls thin leaves a free line here): with a = (C - P).t and c = (C - P).n, the interval
+   ``c -+ sqrt(rho^2 - a^2)`` when ``|a| < rho``.
+2. The shift needed there is the free point of that line nearest 0 (the
+   path itself when it is free); between two obstacles whose intervals
+   leave a gap, the gap's nearer edge: through a passage, the pattern's
+   outer vehicles keep d_s plus the margin from both.
+3. The needed shifts spread along the path at most ``max_slope`` metres
+   across per metre along (a ramp in and out, the pattern never jumps
+   sideways): s = max over sigma' of (need(sigma') - k |sigma - sigma'|)
+   for the shifts to starboard, and the mirror image for those to port.
+
+Pure functions over the map's circles; lengths in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autonomy.control.path import Path
+from autonomy.formation.reference import path_heading_rad, path_point_ne_m
+from autonomy.records import CircleObstacle
+from bridge.errors import InputError
+
+__all__ = ["LateralShift", "blocked_intervals", "lateral_shift", "nearest_free_m", "spread_shift"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LateralShift:
+    """A shift profile: ``shift_m[i]`` (m, positive to starboard of the path) at path arc length ``sigma_m[i]``.
+
+    Zero outside the grid; linear between its points.
+    """
+
+    sigma_m: FloatArray
+    shift_m: FloatArray
+
+    def at(self, sigma_m: float) -> float:
+        return float(np.interp(sigma_m, self.sigma_m, self.shift_m, left=0.0, right=0.0))
+
+    @property
+    def is_zero(self) -> bool:
+        return not bool(np.any(self.shift_m))
+
+
+def blocked_intervals(
+    points_ne_m: FloatArray, headings_rad: FloatArray, obstacles: Sequence[CircleObstacle], width_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """(lo, hi), each (N, K): where the normal line at each of N path points is blocked by each of K obstacles.
+
+    Cross coordinates in metres, positive to starboard; rows where an
+    obstacle does not reach the line are (+inf, -inf), an empty interval.
+    """
+    centres = np.array([o.center_ne_m for o in obstacles], dtype=np.float64).reshape(-1, 2)
+    rho = np.array([o.radius_m + o.safety_m for o in obstacles], dtype=np.float64) + width_m
+    d = centres[None, :, :] - points_ne_m[:, None, :]  # (N, K, 2)
+    cs, sn = np.cos(headings_rad)[:, None], np.sin(headings_rad)[:, None]
+    along = d[:, :, 0] * cs + d[:, :, 1] * sn
+    cross = -d[:, :, 0] * sn + d[:, :, 1] * cs
+    half = np.sqrt(np.maximum(rho[None, :] ** 2 - along**2, 0.0))
+    reach = np.abs(along) < rho[None, :]
+    lo = np.where(reach, cross - half, np.inf)
+    hi = np.where(reach, cross + half, -np.inf)
+    return lo, hi
+
+
+def nearest_free_m(lo: FloatArray, hi: FloatArray) -> float:
+    """The point of the line nearest 0 outside every interval [lo_k, hi_k] (ties go to starboard)."""
+    keep = lo < hi
+    if not np.any(keep):
+        return 0.0
+    order = np.argsort(lo[keep])
+    a, b = lo[keep][order], hi[keep][order]
+    # Merge the intervals into disjoint blocks, then the free point nearest 0 is 0 or a block's edge.
+    blocks: list[list[float]] = []
+    for x, y in zip(a, b, strict=True):
+        if blocks and x <= blocks[-1][1]:
+            blocks[-1][1] = max(blocks[-1][1], float(y))
+        else:
+            blocks.append([float(x), float(y)])
+    for x, y in blocks:
+        if x < 0.0 < y or x == 0.0 or y == 0.0:
+            return y if abs(y) <= abs(x) else x
+    return 0.0
+
+
+def spread_shift(sigma_m: FloatArray, need_m: FloatArray, max_slope: float) -> FloatArray:
+    """The smallest profile that meets every need and changes by at most ``max_slope`` m per m along.
+
+    Starboard and port needs spread separately (module docstring, 3) and add:
+    where both are non-zero the passage was narrower than the pattern.
+    """
+    dist = np.abs(sigma_m[:, None] - sigma_m[None, :])
+    starboard = np.maximum(need_m, 0.0)
+    port = np.minimum(need_m, 0.0)
+    up = np.max(np.where(starboard[None, :] > 0.0, starboard[None, :] - max_slope * dist, 0.0), axis=1)
+    down = np.min(np.where(port[None, :] < 0.0, port[None, :] + max_slope * dist, 0.0), axis=1)
+    out: FloatArray = np.maximum(up, 0.0) + np.minimum(down, 0.0)
+    return out
+
+
+def lateral_shift(
+    path: Path,
+    obstacles: Sequence[CircleObstacle],
+    half_width_m: float,
+    *,
+    margin_m: float = 2.0,
+    step_m: float = 2.0,
+    max_slope: float = 0.5,
+) -> LateralShift | None:
+    """The formation's shift profile round ``obstacles`` (module docstring); None when the path is clear.
+
+    ``half_width_m`` is the pattern's lateral half extent (its outermost
+    slot's |cross offset|), ``margin_m`` a vehicle's own margin (its beam
+    and tracking error; passage.py's ``vehicle_margin_m``, half of it on each
+    side).  The grid covers the path extended by the ramps.
+
+    Known limit: a ramp is not checked against the obstacles it crosses
+    (a shift to clear one rock that ramps into the next); the vehicles'
+    own obstacle constraints in the RAS-MPC and the detour field stay
+    underneath.
+    """
+    if not (math.isfinite(half_width_m) and half_width_m >= 0.0):
+        raise InputError(f"lateral_shift: expected half_width_m >= 0, got {half_width_m!r}")
+    if not (max_slope > 0.0 and step_m > 0.0 and margin_m >= 0.0):
+        raise InputError(
+            f"lateral_shift: expected max_slope > 0, step_m > 0, margin_m >= 0, got {max_slope}, {step_m}, {margin_m}"
+        )
+    if not obstacles:
+        return None
+    reach = max(o.radius_m + o.safety_m for o in obstacles) + half_width_m + 0.5 * margin_m
+    lead = reach / max_slope
+    sigma = np.arange(-lead, path.length_m + lead + step_m, step_m)
+    points = np.array([path_point_ne_m(path, float(s)) for s in sigma])
+    headings = np.array([path_heading_rad(path, float(s)) for s in sigma])
+    lo, hi = blocked_intervals(points, headings, obstacles, half_width_m + 0.5 * margin_m)
+    touched = np.flatnonzero(np.any(lo < hi, axis=1))
+    if touched.size == 0:
+        return None
+    need = np.zeros_like(sigma)
+    for i in touched:
+        need[i] = nearest_free_m(lo[i], hi[i])
+    if not np.any(need):
+        return None
+    return LateralShift(sigma, spread_shift(sigma, need, max_slope))
