@@ -554,6 +554,13 @@ def _add_bench_parsers(sub: _Subparsers) -> None:
     bl.add_argument("--quick", action="store_true", help="5 simulated minutes and one kill: a smoke test")
     _add_json_file(bl)
     bl.set_defaults(func=_cmd_bench_logging)
+    bp = bsub.add_parser("profile", help="where one simulated vehicle-second goes, by component (cProfile)")
+    bp.add_argument("scenario", nargs="?", help="scenario file (default: the paper's)")
+    bp.add_argument(
+        "--duration", type=_positive("the duration must be > 0"), default=300.0, help="simulated seconds (300)"
+    )
+    _add_json_file(bp)
+    bp.set_defaults(func=_cmd_bench_profile)
 
 
 def _add_tables_parsers(sub: _Subparsers) -> None:
@@ -620,6 +627,20 @@ def _cmd_bench_logging(args: argparse.Namespace) -> int:
     judged = {"fraction_of_step_budget": ["< 0.05", _cell(r.fraction_of_step_budget < 0.05)]}
     figures = _without(data, "kills")
     _print_figures(f"MCAP logging, {r.steps} control steps of {r.messages_per_step} messages", figures, judged, "")
+    return 0
+
+
+def _cmd_bench_profile(args: argparse.Namespace) -> int:
+    from autonomy.bench.profile import run_profile
+
+    r = run_profile(Path(args.scenario) if args.scenario else None, duration_s=args.duration)
+    data = r.as_dict()
+    _write_json(args.json_file, data)
+    _print_rows(
+        f"{r.scenario}: {r.sim_time_s:.0f} simulated s x {r.vehicles} vehicles under cProfile "
+        f"({r.profiled_wall_s:.1f} s wall); time per simulated vehicle-second",
+        data["components"],
+    )
     return 0
 
 
