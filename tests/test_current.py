@@ -31,6 +31,14 @@ def test_tidal_current_turns_with_its_period_and_keeps_its_strength() -> None:
     assert math.hypot(*c.uniform_at(777.0)) == pytest.approx(0.3)
 
 
+def test_the_one_point_velocity_is_the_batched_velocity() -> None:
+    c = CurrentField(0.2, -0.1, gradient_per_s=((0.001, -0.002), (0.003, 0.0005)), tidal_period_s=900.0)
+    xs, ys = np.array([0.0, 120.0, -340.0]), np.array([0.0, -75.0, 410.0])
+    cn, ce = c.velocity_ne(xs, ys, 123.4)
+    for i in range(3):
+        assert c.velocity_ne_at(float(xs[i]), float(ys[i]), 123.4) == pytest.approx((cn[i], ce[i]), rel=1e-15)
+
+
 def test_a_fast_varying_field_is_refused() -> None:
     with pytest.raises(ConfigError, match=r"gradient_per_s entries must be within \+-0\.01 1/s"):
         CurrentField(gradient_per_s=((0.5, 0.0), (0.0, 0.0)))

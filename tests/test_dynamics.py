@@ -11,12 +11,14 @@ from vehicle_model import (
     CurrentField,
     ModelCoefficients,
     integrate,
+    rk4_step,
     saturate_command,
     speed_step,
     state_derivative,
     steady_turn,
     thrust_n,
 )
+from vehicle_model.dynamics import state_derivative_floats
 from vehicle_model.state import PSI, RPM, RUDDER, R, U, V, X, Y
 
 RUDDER_MAX = math.radians(13.6)
@@ -143,6 +145,45 @@ def test_sampling_keeps_every_nth_state_with_its_time(k: ModelCoefficients) -> N
     assert traj.samples.shape == (4, 8)
     np.testing.assert_allclose(traj.sample_times_s, [3.5, 4.0, 4.5, 5.0])
     np.testing.assert_array_equal(traj.samples[-1], traj.final)
+
+
+def _random_states(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    x = np.zeros((8, n))
+    x[X : PSI + 1] = rng.normal(0.0, 50.0, (3, n))
+    x[U], x[V], x[R] = rng.uniform(-0.2, 2.5, n), rng.normal(0, 0.1, n), rng.normal(0, 0.2, n)
+    x[RPM], x[RUDDER] = rng.uniform(-100, 2400, n), rng.uniform(-0.3, 0.3, n)
+    cmd = np.stack([rng.uniform(0, 2400, n), rng.uniform(-0.24, 0.24, n)])
+    return x, cmd
+
+
+def test_the_float_derivative_is_the_array_derivative(k: ModelCoefficients) -> None:
+    """One vehicle's per-step path (plain floats) computes what the batched path does."""
+    x, cmd = _random_states(200, 11)
+    batch = state_derivative(x, cmd, k, 0.1, -0.2)
+    for i in range(x.shape[1]):
+        one = state_derivative_floats(x[:, i].tolist(), float(cmd[0, i]), float(cmd[1, i]), k, 0.1, -0.2)
+        np.testing.assert_allclose(one, batch[:, i], rtol=1e-14, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "current",
+    [CurrentField(), CurrentField(0.1, -0.2, gradient_per_s=((0.001, 0.0), (0.0, -0.002)), tidal_period_s=600.0)],
+)
+def test_one_vehicle_rk4_step_is_the_batched_step(k: ModelCoefficients, current: CurrentField) -> None:
+    x, cmd = _random_states(100, 12)
+    batch = rk4_step(x, cmd, 0.05, k, current, 37.5)
+    for i in range(x.shape[1]):
+        one = rk4_step(x[:, i].copy(), cmd[:, i].copy(), 0.05, k, current, 37.5)
+        assert one.shape == (8,) and one.dtype == np.float64
+        np.testing.assert_allclose(one, batch[:, i], rtol=1e-14, atol=1e-15)
+
+
+def test_one_command_is_saturated_like_a_batch_of_commands(k: ModelCoefficients) -> None:
+    commands = np.array([[5000.0, -100.0, 1200.0, math.nan], [1.0, -1.0, 0.1, 0.0]])
+    batch = saturate_command(commands, k)
+    for i in range(commands.shape[1]):
+        np.testing.assert_array_equal(saturate_command(commands[:, i], k), batch[:, i])
 
 
 def test_derivative_is_zero_at_rest_in_still_water(k: ModelCoefficients) -> None:

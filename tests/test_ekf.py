@@ -12,7 +12,7 @@ from autonomy.bench.ekf import ORIGIN, run_trial
 from autonomy.estimation import EkfConfig, Health, NavigationEkf, Sensor
 from autonomy.estimation.measurements import ahrs_H, ahrs_h, dvl_H, dvl_h, range_H, range_h
 from autonomy.estimation.process import PSI, X, Y, jacobian, propagate, state_rate
-from bridge.records import ActuatorCommand, AhrsFrame, DepthState, DepthStateFrame, DvlFrame, GpsFrame
+from bridge.records import ActuatorCommand, ActuatorFrame, AhrsFrame, DepthState, DepthStateFrame, DvlFrame, GpsFrame
 from vehicle_model import (
     CurrentField,
     EmulatedVehicle,
@@ -175,6 +175,46 @@ def test_non_finite_covariance_drives_failed_and_a_gps_fix_recovers(k: ModelCoef
     assert ekf.health() is not Health.FAILED
     np.testing.assert_allclose(ekf.x[[X, Y]], [100.0, 40.0], atol=1e-6)
     assert ekf.x[PSI] == pytest.approx(0.3)
+
+
+def test_estimate_and_position_sigma_follow_every_change_of_state(k: ModelCoefficients) -> None:
+    """They are derived once per state (not per query): check they never go stale."""
+    ekf, clock = _ekf(k)
+
+    def sigma_of_P() -> float:
+        P = ekf.P
+        return math.sqrt((P[X, X] + P[Y, Y]) / 2.0)
+
+    first = ekf.estimate()
+    assert ekf.estimate() is first  # nothing changed: the same estimate
+    assert first.position_std_m == ekf.position_std_m == pytest.approx(sigma_of_P(), rel=1e-15)
+    clock.t = 0.1
+    ekf.process(ActuatorFrame(0.1, 1500.0, 0.05))  # a prediction, then a new rudder angle
+    moved = ekf.estimate()
+    assert moved.t_s == 0.1 and moved.rudder_rad == 0.05 and moved.x_m > first.x_m
+    assert moved.position_std_m == ekf.position_std_m == pytest.approx(sigma_of_P(), rel=1e-15)
+    assert moved.position_std_m > first.position_std_m
+    assert ekf.process(AhrsFrame(0.1, 0.01, 0.0))  # an update at the same time
+    updated = ekf.estimate()
+    assert updated is not moved and updated.psi_rad != moved.psi_rad
+    x = ekf.x
+    assert (updated.x_m, updated.y_m, updated.u_mps) == (x[X], x[Y], x[3])
+    ekf.rudder_rad = -0.1  # set from outside: still seen
+    assert ekf.estimate().rudder_rad == -0.1
+    P = ekf.P
+    P[X, X] = 1e4
+    ekf.restore(0.1, ekf.x, P)
+    assert ekf.estimate().position_std_m == ekf.position_std_m == pytest.approx(sigma_of_P(), rel=1e-15)
+
+
+def test_an_indefinite_covariance_drives_failed(k: ModelCoefficients) -> None:
+    ekf, _ = _ekf(k)
+    P = ekf.P
+    P[3, 4] = P[4, 3] = 10.0 * math.sqrt(P[3, 3] * P[4, 4])  # finite, symmetric, not positive definite
+    ekf.restore(0.0, ekf.x, P)
+    assert ekf.health() is Health.FAILED
+    ekf.restore(0.0, ekf.x, np.eye(9))
+    assert ekf.health() is not Health.FAILED
 
 
 def test_initialises_from_the_first_gps_fix_and_heading(k: ModelCoefficients) -> None:

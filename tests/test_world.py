@@ -396,6 +396,41 @@ def test_vectorised_ray_cast_matches_a_per_ray_reference() -> None:
     np.testing.assert_allclose(ranges, np.array(expected), atol=1e-7)
 
 
+def test_one_ray_query_matches_the_batched_query() -> None:
+    rng = np.random.default_rng(2468)
+    world = random_world(rng)
+    origins = rng.uniform(-65.0, 65.0, size=(300, 2))
+    bearings = rng.uniform(-np.pi, np.pi, size=300)
+    ranges = world.ray_cast_m(origins, bearings, 80.0)
+    for o, b, expected in zip(origins, bearings, ranges, strict=True):
+        assert world.ray_cast_one_m(float(o[0]), float(o[1]), float(b), 80.0) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("origin", "bearing", "expected"),
+    [
+        ((0.0, 0.0), 0.0, 40.0),  # head on
+        ((0.0, 10.0), 0.0, math.inf),  # tangent: a miss
+        ((0.0, 0.0), math.pi, math.inf),  # pointing away
+        ((50.0, 0.0), 0.3, 0.0),  # from inside
+    ],
+)
+def test_one_ray_query_on_a_circle(origin: tuple[float, float], bearing: float, expected: float) -> None:
+    world = World((Circle((50.0, 0.0), 10.0),))
+    assert world.ray_cast_one_m(*origin, bearing, 100.0) == pytest.approx(expected, abs=TOL_M)
+    assert world.ray_cast_one_m(*origin, bearing, 39.0) == (0.0 if expected == 0.0 else math.inf)
+
+
+def test_one_ray_query_rejects_non_finite_input() -> None:
+    world = World((Circle((50.0, 0.0), 10.0),))
+    with pytest.raises(WorldError):
+        world.ray_cast_one_m(math.nan, 0.0, 0.0, 10.0)
+    with pytest.raises(WorldError):
+        world.ray_cast_one_m(0.0, 0.0, math.inf, 10.0)
+    with pytest.raises(WorldError):
+        world.ray_cast_one_m(0.0, 0.0, 0.0, 0.0)
+
+
 # --------------------------------------------------------------------------- #
 # Validation
 # --------------------------------------------------------------------------- #

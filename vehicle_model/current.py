@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,9 +58,12 @@ class CurrentField:
                 f"(a slowly varying field), got {self.gradient_per_s}"
             )
 
-    @property
+    @cached_property
     def is_uniform(self) -> bool:
-        """True when the field is the same everywhere and at all times."""
+        """True when the field is the same everywhere and at all times.
+
+        Cached: the integrator asks four times a physics step, and the field is immutable.
+        """
         return self.tidal_period_s == 0.0 and not any(g for row in self.gradient_per_s for g in row)
 
     def velocity_ne(
@@ -71,6 +75,12 @@ class CurrentField:
         cn, ce = self.uniform_at(t_s)
         (gnx, gny), (gex, gey) = self.gradient_per_s
         return cn + gnx * x + gny * y, ce + gex * x + gey * y
+
+    def velocity_ne_at(self, x_m: float, y_m: float, t_s: float) -> tuple[float, float]:
+        """:meth:`velocity_ne` at one position, on floats (the per-step path of one vehicle)."""
+        cn, ce = self.uniform_at(t_s)
+        (gnx, gny), (gex, gey) = self.gradient_per_s
+        return cn + gnx * x_m + gny * y_m, ce + gex * x_m + gey * y_m
 
     def uniform_at(self, t_s: float) -> tuple[float, float]:
         """The uniform (position-independent) part at time t_s."""

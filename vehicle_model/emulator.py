@@ -42,6 +42,9 @@ from vehicle_model.world import World
 
 __all__ = ["EmulatedVehicle", "EmulatorConfig"]
 
+_STOPPED = np.zeros(2)  # the command after a timeout: propeller stopped, rudder centred
+_STOPPED.flags.writeable = False
+
 
 @dataclass(frozen=True)
 class EmulatorConfig:
@@ -179,9 +182,10 @@ class EmulatedVehicle:
 
     def _physics_step(self) -> None:
         dt = self.config.dt_s
-        if self.t_s - self._last_command_t_s >= self.config.command_timeout_s:
-            self._cmd = np.array([0.0, 0.0])
-        self._x = rk4_step(self._x, self._cmd, dt, self._k, self.current, self.t_s)
+        t = self.t_s
+        if t - self._last_command_t_s >= self.config.command_timeout_s:
+            self._cmd = _STOPPED
+        self._x = rk4_step(self._x, self._cmd, dt, self._k, self.current, t)
         self._step += 1
         if self.depth_state in (DepthState.SURFACING, DepthState.DIVING):
             self._depth_timer_s -= dt
@@ -208,8 +212,8 @@ class EmulatedVehicle:
         if self._due("ahrs") and (f := self.ahrs.sample(t, x)) is not None:
             out.append(f)
         if self._due("dvl"):
-            cn, ce = self.current.velocity_ne(x[0], x[1], t)
-            if (d := self.dvl.sample(t, x, (float(cn), float(ce)))) is not None:
+            current_ne = self.current.velocity_ne_at(float(x[0]), float(x[1]), t)
+            if (d := self.dvl.sample(t, x, current_ne)) is not None:
                 out.append(d)
         if self._due("gps") and self.gps_available and (g := self.gps.sample(t, x)) is not None:
             out.append(g)

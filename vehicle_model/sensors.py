@@ -102,6 +102,9 @@ class _FaultFilter:
         self.dropped = 0
 
     def __call__(self, t_s: float, z: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        if not self._faults and self._p == 0.0:  # a healthy sensor (the usual case): nothing to draw or check
+            self._last = z
+            return z
         # Draw the dropout coin on every sample, faulted or not, so that a fault
         # window does not shift the random stream of the rest of the run.
         lost = self._p > 0.0 and self._rng.random() < self._p
@@ -291,8 +294,7 @@ class RangeFinder:
     def sample(self, t_s: float, state: NDArray[np.float64]) -> RangeFrame | None:
         c = self.config
         rel = sweep_bearing_rad(t_s, c.sweep_max_rad, c.sweep_rate_radps)
-        origin = np.array([[state[X], state[Y]]])
-        hit = float(self.world.ray_cast_m(origin, np.array([state[PSI] + rel]), c.range_m)[0])
+        hit = self.world.ray_cast_one_m(float(state[X]), float(state[Y]), float(state[PSI] + rel), c.range_m)
         noise = float(self._rng.normal(0.0, c.noise_m))
         out = self._faults(t_s, np.array([hit + noise]))
         if out is None:

@@ -40,7 +40,10 @@ A ray ``r(t) = o + t u``, ``t >= 0``, first meets
 All queries are vectorised: points are broadcast against the stacked circle
 arrays ``(C,)`` and the stacked polygon edges ``(E,)``, and per-polygon
 results are reduced with ``numpy.ufunc.reduceat`` over the polygon edge
-offsets.  Memory therefore scales as ``O(N * E)`` per query.
+offsets.  Memory therefore scales as ``O(N * E)`` per query.  The one
+exception is :meth:`World.ray_cast_one_m`, the range finder's single ray a
+physics step, which meets the circles one by one on floats: for a handful of
+circles numpy's per-call overhead is most of the cost of a batched query.
 
 Why polygons
 ------------
@@ -187,6 +190,24 @@ def _readonly_int(arr: IntArray) -> IntArray:
     return arr
 
 
+def _circle_ray_one_m(m_n: float, m_e: float, u_n: float, u_e: float, radius_m: float) -> float:
+    """Ray parameter [m] of the first contact with one circle; inf on a miss, 0.0 from inside.
+
+    ``(m_n, m_e) = o - c`` [m] is the ray origin relative to the centre and
+    ``(u_n, u_e)`` the unit direction: :meth:`World._circle_ray` for one ray
+    and one circle, with the same operations in the same order.
+    """
+    b = m_n * u_n + m_e * u_e
+    k = m_n * m_n + m_e * m_e - radius_m * radius_m
+    if k <= 0.0:
+        return 0.0
+    disc = b * b - k
+    if b < 0.0 and disc > 0.0:
+        # the near root from the root product t1 t2 = k, as in World._circle_ray
+        return k / (math.sqrt(disc) - b)
+    return math.inf
+
+
 def _cross(a_n: FloatArray, a_e: FloatArray, b_n: FloatArray, b_e: FloatArray) -> FloatArray:
     """Planar cross product ``a x b = a_n b_e - a_e b_n`` (broadcasting)."""
     out: FloatArray = a_n * b_e - a_e * b_n
@@ -212,6 +233,7 @@ class World:
     _circle_index: IntArray = field(init=False, repr=False, compare=False)
     _circle_center_ne_m: FloatArray = field(init=False, repr=False, compare=False)
     _circle_radius_m: FloatArray = field(init=False, repr=False, compare=False)
+    _circles: tuple[tuple[float, float, float], ...] = field(init=False, repr=False, compare=False)
     _polygon_index: IntArray = field(init=False, repr=False, compare=False)
     _edge_start_ne_m: FloatArray = field(init=False, repr=False, compare=False)
     _edge_end_ne_m: FloatArray = field(init=False, repr=False, compare=False)
@@ -256,6 +278,8 @@ class World:
             _readonly(np.array(centers, dtype=np.float64).reshape(-1, 2)),
         )
         set_(self, "_circle_radius_m", _readonly(np.array(radii, dtype=np.float64)))
+        # (north, east, radius) as floats, for the one-ray query
+        set_(self, "_circles", tuple((c[0], c[1], r) for c, r in zip(centers, radii, strict=True)))
         set_(self, "_polygon_index", _readonly_int(np.array(polygon_index, dtype=np.intp)))
         set_(self, "_edge_start_ne_m", _readonly(start))
         set_(self, "_edge_end_ne_m", _readonly(end))
@@ -489,3 +513,28 @@ class World:
             ranges = np.minimum(ranges, self._polygon_ray(o, u).min(axis=1))
         out: FloatArray = np.where(ranges <= max_range, ranges, np.inf)
         return out
+
+    def ray_cast_one_m(self, origin_n_m: float, origin_e_m: float, bearing_rad: float, max_range_m: float) -> float:
+        """:meth:`ray_cast_m` for one ray given as floats; the range [m], ``inf`` on no hit.
+
+        The per-sample query of the range finder.  Circles are met one by one
+        on floats (:func:`_circle_ray_one_m`, the same arithmetic as the
+        batched query, so the same result); polygons still go through the
+        vectorised edge test.
+        """
+        max_range = float(max_range_m)
+        if math.isnan(max_range) or max_range <= 0.0:
+            raise WorldError(f"ray_cast_one_m: expected max_range_m > 0, got {max_range_m!r}")
+        if not (math.isfinite(origin_n_m) and math.isfinite(origin_e_m)):
+            raise WorldError("ray_cast_one_m: origin: expected finite coordinates, got NaN or inf")
+        if not math.isfinite(bearing_rad):
+            raise WorldError("ray_cast_one_m: expected a finite bearing_rad, got NaN or inf")
+        u_n, u_e = math.cos(bearing_rad), math.sin(bearing_rad)
+        nearest = math.inf
+        for c_n, c_e, radius in self._circles:
+            nearest = min(nearest, _circle_ray_one_m(origin_n_m - c_n, origin_e_m - c_e, u_n, u_e, radius))
+        if self._polygon_index.size:
+            o = np.array([[origin_n_m, origin_e_m]], dtype=np.float64)
+            u = np.array([[u_n, u_e]], dtype=np.float64)
+            nearest = min(nearest, float(self._polygon_ray(o, u).min()))
+        return nearest if nearest <= max_range else math.inf

@@ -17,6 +17,11 @@ Health: OK; DEGRADED when a sensor the vehicle needs is stale (DVL or AHRS
 beyond its timeout) or the position uncertainty exceeds its bound; FAILED when
 the covariance is not finite or not positive definite.  A FAILED filter
 ignores everything but a GPS fix, from which it reinitialises.
+
+x and P change only in ``_set`` (every prediction and update ends there), so
+what is derived from them (positive definiteness, the position sigma, the
+estimate) is computed there or once after it, not at every query: the vehicle
+loop asks for the estimate after every frame and for the health every tick.
 """
 
 from __future__ import annotations
@@ -32,12 +37,12 @@ import pymap3d
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import NDArray
 from pydantic import Field
+from scipy.linalg.lapack import dgesv, dpotrf
 from scipy.stats import chi2
 
 from autonomy.estimation.measurements import ahrs_H, ahrs_h, dvl_H, dvl_h, position_H, position_h, range_H, range_h
 from autonomy.estimation.process import BIAS, CE, CN, N_STATES, PSI, R, U, V, X, Y, discretise, jacobian, propagate
 from autonomy.records import Estimate
-from bridge.angles import wrap_pi
 from bridge.records import (
     ActuatorFrame,
     AhrsFrame,
@@ -117,14 +122,33 @@ class EkfConfig(Settings):
         return np.diag(q)
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap_pi(angle_rad: float) -> float:
+    """bridge.angles.wrap_pi on one float: the same formula (so the same result) without numpy's
+    per-call overhead, which is most of its cost on a scalar; a non-finite angle gives NaN as there."""
+    if not math.isfinite(angle_rad):
+        return math.nan
+    return angle_rad - _TWO_PI * math.ceil((angle_rad - math.pi) * (1.0 / _TWO_PI))
+
+
+def _all_finite(a: NDArray[np.float64]) -> bool:
+    """np.all(np.isfinite(a)), quicker on small arrays: a sum is finite only if every term is,
+    and only a sum that overflows (or meets inf/NaN) needs the element-wise test."""
+    return math.isfinite(float(a.sum())) or bool(np.all(np.isfinite(a)))
+
+
 def _is_pd(P: NDArray[np.float64]) -> bool:
-    if not np.all(np.isfinite(P)):
+    """Finite and positive definite, for a symmetric P: a Cholesky factorisation exists.
+
+    LAPACK's dpotrf is what numpy.linalg.cholesky calls; called directly it costs
+    a sixth as much (no gufunc set-up, no exception on failure: info > 0 says it).
+    """
+    if not _all_finite(P):
         return False
-    try:
-        np.linalg.cholesky(0.5 * (P + P.T))
-    except np.linalg.LinAlgError:
-        return False
-    return True
+    _, info = dpotrf(P, lower=1, clean=0)
+    return bool(info == 0)
 
 
 class NavigationEkf:
@@ -143,6 +167,8 @@ class NavigationEkf:
         self._log = log
         self._ekf = ExtendedKalmanFilter(dim_x=N_STATES, dim_z=2)
         self._Qc = config.process_noise()
+        self._R_dvl = np.diag([config.dvl_std_mps**2] * 2)
+        self._R_ahrs = np.diag([config.heading_std_rad**2, config.yaw_rate_std_radps**2])
         self._gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 2)}
         self.t_s = -math.inf
         self.initialised = False
@@ -155,6 +181,11 @@ class NavigationEkf:
         self.last_seen: dict[Sensor, float] = {}
         self._last_heading: float | None = None
         self.last_nis: dict[Sensor, float] = {}
+        # derived from x and P, refreshed by _set (filterpy's initial P until the first one)
+        self._P_is_pd = True
+        self._position_std_m = self._position_std_of(self._ekf.P)
+        self._estimate: Estimate | None = None
+        self._estimate_key: tuple[float, float] = (math.nan, math.nan)
 
     # ---------------------------------------------------------------- state
 
@@ -168,11 +199,22 @@ class NavigationEkf:
 
     def _set(self, x: NDArray[np.float64], P: NDArray[np.float64]) -> None:
         x = x.copy()
-        x[PSI] = float(wrap_pi(x[PSI]))
+        x[PSI] = _wrap_pi(float(x[PSI]))
         self._ekf.x = x.reshape(N_STATES, 1)
         self._ekf.P = 0.5 * (P + P.T)
-        if not _is_pd(self._ekf.P) or not np.all(np.isfinite(x)):
+        self._P_is_pd = _is_pd(self._ekf.P)
+        self._position_std_m = self._position_std_of(self._ekf.P)
+        self._estimate = None
+        if not self._P_is_pd or not _all_finite(x):
             self._fail("covariance not finite or not positive definite")
+
+    @staticmethod
+    def _position_std_of(P: NDArray[np.float64]) -> float:
+        """1-sigma horizontal position uncertainty (m): the RMS of the north and east variances."""
+        (pxx, pxy), (pyx, pyy) = P[:2, :2].tolist()
+        if not (math.isfinite(pxx) and math.isfinite(pxy) and math.isfinite(pyx) and math.isfinite(pyy)):
+            return math.inf
+        return math.sqrt(max(pxx + pyy, 0.0) / 2.0)
 
     def _fail(self, why: str) -> None:
         if not self.failed:
@@ -225,7 +267,8 @@ class NavigationEkf:
         """Propagate to t_s in sub-steps of at most ``max_step_s``; never backwards."""
         if not self.initialised or self.failed or t_s <= self.t_s:
             return
-        x, P = self.x, self.P
+        # read-only views: propagate and the covariance product make new arrays, and _set copies
+        x, P = self._ekf.x.ravel(), self._ekf.P
         while self.t_s < t_s - 1e-12:
             dt = min(self.config.max_step_s, t_s - self.t_s)
             A = jacobian(x, self.rudder_rad, self.k, self.config.bias_time_constant_s)
@@ -256,14 +299,13 @@ class NavigationEkf:
                 np.array([frame.u_ground_mps, frame.v_ground_mps]),
                 dvl_h,
                 dvl_H,
-                np.diag([self.config.dvl_std_mps**2] * 2),
+                self._R_dvl,
             )
         if isinstance(frame, AhrsFrame):
             z = np.array([frame.heading_rad, frame.yaw_rate_radps])
-            if np.all(np.isfinite(z)):
+            if math.isfinite(frame.heading_rad) and math.isfinite(frame.yaw_rate_radps):
                 self._last_heading = frame.heading_rad
-            R_ = np.diag([self.config.heading_std_rad**2, self.config.yaw_rate_std_radps**2])
-            return self._measure(Sensor.AHRS, frame.t_s, z, ahrs_h, ahrs_H, R_, angle_index=0)
+            return self._measure(Sensor.AHRS, frame.t_s, z, ahrs_h, ahrs_H, self._R_ahrs, angle_index=0)
         if isinstance(frame, GpsFrame):
             return self._gps(frame)
         if isinstance(frame, RangeFrame):
@@ -320,7 +362,7 @@ class NavigationEkf:
         R_: NDArray[np.float64],
         angle_index: int | None = None,
     ) -> bool:
-        if not (math.isfinite(t_s) and np.all(np.isfinite(z))):
+        if not (math.isfinite(t_s) and _all_finite(z)):
             return self._reject(sensor, "non_finite", t_s)
         if not self.initialised:
             return self._reject(sensor, "not_initialised", t_s)
@@ -333,17 +375,19 @@ class NavigationEkf:
         self.predict_to(t_s)
         if self.failed:
             return self._reject(sensor, "filter_failed", t_s)
-        x, P = self.x, self.P
+        x, P = self._ekf.x.ravel(), self._ekf.P  # read-only views: h, H and the products make new arrays
         H = H_of(x)
         y = z - h(x)
         if angle_index is not None:
-            y[angle_index] = float(wrap_pi(y[angle_index]))
+            y[angle_index] = _wrap_pi(float(y[angle_index]))
         S = H @ P @ H.T + R_
-        try:
-            nis = float(y @ np.linalg.solve(S, y))
-        except np.linalg.LinAlgError:
+        # y' S^-1 y by LAPACK's dgesv, the routine numpy.linalg.solve calls, without its
+        # wrapper's overhead (5x the solve of a 2x2); info > 0 is numpy's LinAlgError
+        _, _, S_inv_y, info = dgesv(S, y)
+        if info != 0:
             self._fail("singular innovation covariance")
             return self._reject(sensor, "filter_failed", t_s)
+        nis = float(y @ S_inv_y)
         self.last_nis[sensor] = nis
         if not nis <= self._gate[len(z)]:
             return self._reject(sensor, "gate", t_s, nis)
@@ -358,13 +402,13 @@ class NavigationEkf:
 
     @property
     def position_std_m(self) -> float:
-        P = self.P
-        return math.sqrt(max(P[X, X] + P[Y, Y], 0.0) / 2.0) if np.all(np.isfinite(P[:2, :2])) else math.inf
+        """1-sigma horizontal position uncertainty (m); inf when that block of P is not finite."""
+        return self._position_std_m
 
     def health(self) -> Health:
         if not self.initialised:
             return Health.UNINITIALISED
-        if self.failed or not _is_pd(self.P):
+        if self.failed or not self._P_is_pd:  # factorised once, when P was last set
             return Health.FAILED
         now = self._clock()
         needed = [(Sensor.AHRS, self.config.ahrs_timeout_s)]
@@ -378,17 +422,25 @@ class NavigationEkf:
         return Health.OK
 
     def estimate(self) -> Estimate:
-        """What the controller acts on: the heading is the true-heading estimate (bias removed)."""
-        x = self.x
-        return Estimate(
-            t_s=self.t_s,
-            x_m=x[X],
-            y_m=x[Y],
-            psi_rad=float(wrap_pi(x[PSI])),
-            u_mps=x[U],
-            v_mps=x[V],
-            r_radps=x[R],
-            rudder_rad=self.rudder_rad,
-            current_ne_mps=(x[CN], x[CE]),
-            position_std_m=self.position_std_m,
-        )
+        """What the controller acts on: the heading is the true-heading estimate (bias removed).
+
+        Made once per state: the same (immutable) Estimate until x, P, the time or
+        the rudder angle change.
+        """
+        key = (self.t_s, self.rudder_rad)
+        if self._estimate is None or key != self._estimate_key:
+            x = self._ekf.x.ravel().tolist()
+            self._estimate = Estimate(
+                t_s=self.t_s,
+                x_m=x[X],
+                y_m=x[Y],
+                psi_rad=_wrap_pi(x[PSI]),
+                u_mps=x[U],
+                v_mps=x[V],
+                r_radps=x[R],
+                rudder_rad=self.rudder_rad,
+                current_ne_mps=(x[CN], x[CE]),
+                position_std_m=self._position_std_m,
+            )
+            self._estimate_key = key
+        return self._estimate
