@@ -47,7 +47,7 @@ __all__ = ["SimResult", "run_scenario"]
 PHYSICS_DT_S = 0.05
 CONTROL_EVERY = 2  # physics steps per control tick: 10 Hz
 GOAL_RADIUS_M = 50.0
-"""'Near the last waypoint': the formation's extent plus one TDMA cycle of travel (14 s at 1.5 m/s for 3)."""
+"""'Near the last waypoint', for the track's nearest point on the path: the formation's extent, with room."""
 CONTACT_M = 1.0
 """Two vehicles at the same depth closer than this (a REMUS 100 is 1.6 m long, 0.19 m across) collide."""
 
@@ -216,18 +216,21 @@ def _mode_trace(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
 
 
 def _reached(v: _Vehicle, goal: Sequence[float]) -> bool:
-    """In RECOVERY, and near the last waypoint where its track ended (its last tick on the path, in A-C).
+    """In RECOVERY, and its track on the path (A-C) came within the goal radius of the last waypoint.
 
-    Judged there, not at the end of the run: a vehicle surfacing and waiting
-    for pick-up drifts with the current, which is no fault of the mission.
+    Judged on the path, not at the end of the run: a vehicle surfacing and
+    waiting for pick-up drifts with the current, which is no fault of the
+    mission.  Nor only at its last tick on the path: the formation flies on
+    past the last waypoint until the coordinator's D reaches each vehicle, a
+    TDMA cycle later or, with frames lost, several (30 % loss on
+    `lossy-link` put one 60 m past it).
     """
     if v.loop.mode is not MissionMode.RECOVERY:
         return False
     on_path = [i for i, tick in enumerate(v.ticks) if tick.mode in (MissionMode.A, MissionMode.B, MissionMode.C)]
     if not on_path:
         return False
-    _, x, y = v.truth[on_path[-1]]
-    return math.hypot(x - goal[0], y - goal[1]) < GOAL_RADIUS_M
+    return min(math.hypot(v.truth[i][1] - goal[0], v.truth[i][2] - goal[1]) for i in on_path) < GOAL_RADIUS_M
 
 
 def _is_subsequence(wanted: Sequence[str], seen: Sequence[str]) -> bool:

@@ -198,4 +198,29 @@ def test_the_channel_carries_bytes_unchanged() -> None:
     channel.advance(0.0)
     assert channel.transport(2).receive() == []
     channel.advance(10.0)
-    assert channel.transport(2).receive() == [frame]
+    assert [a.frame for a in channel.transport(2).receive()] == [frame]
+
+
+def test_a_delivered_frame_carries_its_one_way_travel_time() -> None:
+    positions = {1: (0.0, 0.0), 2: (30.0, 40.0)}  # 50 m apart: 1/30 s at 1500 m/s
+    channel = MemoryAcousticChannel([1, 2], _truth(positions), RATE_0, np.random.default_rng(0))
+    channel.transport(1).send(encode_frame(1, 0, [NavMessage(0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0)]), 2.0)
+    channel.advance(10.0)
+    (arrival,) = channel.transport(2).receive()
+    assert arrival.travel_time_s == pytest.approx(50.0 / 1500.0)
+
+
+def test_the_modem_says_when_its_slot_is_open_and_closes_it_once_it_has_sent() -> None:
+    positions = {1: (0.0, 0.0), 2: (10.0, 0.0)}
+    channel = MemoryAcousticChannel([1, 2], _truth(positions), RATE_0, np.random.default_rng(0))
+    schedule = TdmaSchedule.for_fleet([1, 2])
+    modem = AcousticModem(1, channel.transport(1), schedule)
+    t = schedule.next_slot_start_s(1, 0.0) + 0.05
+    assert modem.slot_open(t)
+    assert not modem.slot_open(schedule.next_slot_start_s(2, 0.0) + 0.05)  # the other vehicle's slot
+    modem.send(NavMessage(t, 0.0, 0.0, 0.0, 1.0, 0.0, 0))
+    assert modem.tick(t) is not None
+    assert not modem.slot_open(t + 0.1)
+    channel.advance(20.0)
+    (rx,) = AcousticModem(2, channel.transport(2), schedule).poll(20.0)
+    assert rx.travel_time_s == pytest.approx(10.0 / 1500.0)

@@ -65,7 +65,7 @@ with ZenohAcousticTransport(session, "test", 2, owns_session=True) as transport:
     got = []
     deadline = time.monotonic() + 10.0
     while len(got) < N_FRAMES and time.monotonic() < deadline:
-        got.extend(transport.receive())
+        got.extend(a.frame for a in transport.receive())
         time.sleep(0.01)
     print(json.dumps([f.hex() for f in got]), flush=True)
 """
@@ -124,7 +124,7 @@ def test_the_same_frames_cross_zenoh_between_two_processes(listening_session: tu
             deadline = time.monotonic() + 5.0
             heard_by_1: list[bytes] = []
             while len(heard_by_1) < N_FRAMES and time.monotonic() < deadline:
-                heard_by_1.extend(vehicle_1.receive())
+                heard_by_1.extend(a.frame for a in vehicle_1.receive())
                 time.sleep(0.01)
             assert child.wait(timeout=10.0) == 0
         finally:

@@ -164,6 +164,12 @@ def test_the_leash_keeps_the_reference_near_a_vehicle_held_back() -> None:
     assert step_progress(state, 10.0, 1.5, [], config, measured_m=60.0).sigma_m == pytest.approx(80.0)
 
 
+def test_a_vehicle_ahead_of_its_slot_does_not_drag_the_reference_forward() -> None:
+    config = CoordinationConfig(leash_m=20.0)
+    state = ProgressState(0.0, 100.0, 1.5)
+    assert step_progress(state, 10.0, 1.5, [], config, measured_m=160.0).sigma_m == pytest.approx(115.0)
+
+
 def test_the_virtual_point_stops_at_the_end_of_the_path() -> None:
     state = step_progress(
         ProgressState(0.0, TURN.length_m - 1.0, 1.5), 10.0, 1.5, [], CoordinationConfig(), path_length_m=TURN.length_m

@@ -42,6 +42,12 @@ def test_overlapping_intervals_block_together_and_a_gap_between_them_is_free() -
     assert nearest_free_m(np.array([-10.0, 8.0]), np.array([6.0, 30.0])) == 6.0
 
 
+def test_slack_keeps_clear_of_the_edge_but_takes_the_middle_of_a_narrow_gap() -> None:
+    assert nearest_free_m(np.array([-12.0]), np.array([4.0]), slack_m=2.0) == 6.0
+    assert nearest_free_m(np.array([-10.0, 8.0]), np.array([6.0, 30.0]), slack_m=2.0) == 7.0  # gap 6..8
+    assert nearest_free_m(np.array([-10.0, 20.0]), np.array([6.0, 30.0]), slack_m=2.0) == 8.0
+
+
 def test_a_need_spreads_along_the_path_at_the_slope_limit() -> None:
     sigma = np.arange(0.0, 101.0, 1.0)
     need = np.zeros_like(sigma)
@@ -66,7 +72,7 @@ def test_a_clear_path_needs_no_shift() -> None:
 
 def test_a_rock_on_the_path_moves_the_whole_pattern_the_short_way_round() -> None:
     """Paper-fig6's O1: centre 8 m to port, R 18, d_s 4, triangle half width 6, margin 2."""
-    shift = lateral_shift(LINE, [CircleObstacle((150.0, -8.0), 18.0, 4.0)], 6.0, margin_m=2.0)
+    shift = lateral_shift(LINE, [CircleObstacle((150.0, -8.0), 18.0, 4.0)], 6.0, margin_m=2.0, slack_m=0.0)
     assert shift is not None
     # Abeam the centre: its starboard edge -8 + 18 + 4 + 6 + 1 = 21 m to starboard.
     assert shift.at(150.0) == pytest.approx(21.0, abs=0.5)

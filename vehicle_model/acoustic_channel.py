@@ -309,7 +309,9 @@ class MemoryAcousticChannel:
         decided = self.runner.advance(t_s)
         for r in decided:
             if r.loss is None:
-                self._transports[r.receiver_id].deliver(r.transmission.frame)
+                # What a modem on a synchronised clock measures: arrival less the transmission's start.
+                travel_time_s = r.arrival_s - r.transmission.start_s
+                self._transports[r.receiver_id].deliver(r.transmission.frame, travel_time_s)
         return decided
 
 

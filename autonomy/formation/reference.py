@@ -39,10 +39,11 @@ with N_i the neighbours whose last report is younger than ``max_age_s``
 mission's along-path speed, k the gain (1/s).  For two vehicles the
 difference decays like exp(-2 k t) until the correction saturates; a report
 20 s old is still good to the change of its sender's speed over those 20 s,
-which the bounded correction keeps small.  Optionally sigma_i is kept
-within ``leash_m`` of the vehicle's own measured progress, so a vehicle
+which the bounded correction keeps small.  Optionally sigma_i is kept at
+most ``leash_m`` ahead of the vehicle's own measured progress, so a vehicle
 held back (a detour, a surfacing) reports where it really is and the
-others slow down for it instead of its reference running away.
+others slow down for it instead of its reference running away.  The leash
+is one-sided: a vehicle ahead of its slot waits for it.
 """
 
 from __future__ import annotations
@@ -330,7 +331,7 @@ class CoordinationConfig:
     gain_per_s: k; max_correction_mps: dv_max, the bound on k e; speed_min_mps
     and speed_max_mps: the vehicle's along-path speed range; max_age_s:
     reports older than this are dropped; leash_m: how far sigma_i may run
-    from the vehicle's measured progress (None: no leash).
+    ahead of the vehicle's measured progress (None: no leash).
     """
 
     gain_per_s: float = 0.02
@@ -430,8 +431,8 @@ def step_progress(
 ) -> ProgressState:
     """The progress state at ``t_s``: sigma advanced at the previous speed, then the speed re-decided.
 
-    sigma(t) = sigma(t_prev) + v_prev (t - t_prev), kept within ``leash_m``
-    of ``measured_m`` (when given) and not past ``path_length_m``; then v from
+    sigma(t) = sigma(t_prev) + v_prev (t - t_prev), kept at most ``leash_m``
+    ahead of ``measured_m`` (when given) and not past ``path_length_m``; then v from
     :func:`coordinated_speed_mps` on the consensus error at t (0 once the
     virtual point has reached the end).  ``reports`` may include this
     vehicle's own (``own_id``), which is skipped.  sigma may be negative: a
@@ -442,7 +443,10 @@ def step_progress(
         raise InputError(f"progress time must be finite and not go back: {state.t_s} -> {t_s}")
     sigma = state.sigma_at(t_s)
     if measured_m is not None and config.leash_m is not None:
-        sigma = min(max(sigma, measured_m - config.leash_m), measured_m + config.leash_m)
+        # One-sided: the virtual point waits for a vehicle held back, but is never dragged forward by one
+        # ahead of its slot.  Dragged, it carried the slot along and the vehicle stayed ahead: after
+        # paper-fig6's thin passage three vehicles' copies of the progress were 40 m apart.
+        sigma = min(sigma, measured_m + config.leash_m)
     sigma = min(sigma, path_length_m)
     if sigma >= path_length_m:
         return ProgressState(t_s, sigma, 0.0)

@@ -22,9 +22,11 @@ The profile, on a grid of path arc length sigma (``step_m``):
    the gap, so a passage it calls thin leaves a free line here): with a = (C - P).t and c = (C - P).n, the interval
    ``c -+ sqrt(rho^2 - a^2)`` when ``|a| < rho``.
 2. The shift needed there is the free point of that line nearest 0 (the
-   path itself when it is free); between two obstacles whose intervals
-   leave a gap, the gap's nearer edge: through a passage, the pattern's
-   outer vehicles keep d_s plus the margin from both.
+   path itself when it is free), moved ``slack_m`` further from the edge it
+   clears but not past the middle of its free stretch: round a rock the
+   pattern keeps a little more than d_s plus the margin, and through a
+   passage narrower than twice the slack it takes the middle, so that the
+   vehicles' tracking and navigation errors are shared by both sides.
 3. The needed shifts spread along the path at most ``max_slope`` metres
    across per metre along (a ramp in and out, the pattern never jumps
    sideways): s = max over sigma' of (need(sigma') - k |sigma - sigma'|)
@@ -91,8 +93,14 @@ def blocked_intervals(
     return lo, hi
 
 
-def nearest_free_m(lo: FloatArray, hi: FloatArray) -> float:
-    """The point of the line nearest 0 outside every interval [lo_k, hi_k] (ties go to starboard)."""
+def nearest_free_m(lo: FloatArray, hi: FloatArray, slack_m: float = 0.0) -> float:
+    """The point of the line nearest 0 outside every interval [lo_k, hi_k] (ties go to starboard).
+
+    With ``slack_m`` the point moves that much further from the edge it
+    clears, but never past the middle of the free stretch it is in: round a
+    rock it keeps a little more than the bare minimum, and through a gap
+    narrower than twice the slack it takes the gap's middle.
+    """
     keep = lo < hi
     if not np.any(keep):
         return 0.0
@@ -105,9 +113,13 @@ def nearest_free_m(lo: FloatArray, hi: FloatArray) -> float:
             blocks[-1][1] = max(blocks[-1][1], float(y))
         else:
             blocks.append([float(x), float(y)])
-    for x, y in blocks:
-        if x < 0.0 < y or x == 0.0 or y == 0.0:
-            return y if abs(y) <= abs(x) else x
+    for i, (x, y) in enumerate(blocks):
+        if x <= 0.0 <= y:
+            if abs(y) <= abs(x):
+                beyond = blocks[i + 1][0] if i + 1 < len(blocks) else math.inf
+                return min(y + slack_m, 0.5 * (y + beyond))
+            before = blocks[i - 1][1] if i > 0 else -math.inf
+            return max(x - slack_m, 0.5 * (before + x))
     return 0.0
 
 
@@ -132,6 +144,7 @@ def lateral_shift(
     half_width_m: float,
     *,
     margin_m: float = 2.0,
+    slack_m: float = 2.0,
     step_m: float = 2.0,
     max_slope: float = 0.5,
 ) -> LateralShift | None:
@@ -149,13 +162,14 @@ def lateral_shift(
     """
     if not (math.isfinite(half_width_m) and half_width_m >= 0.0):
         raise InputError(f"lateral_shift: expected half_width_m >= 0, got {half_width_m!r}")
-    if not (max_slope > 0.0 and step_m > 0.0 and margin_m >= 0.0):
+    if not (max_slope > 0.0 and step_m > 0.0 and margin_m >= 0.0 and slack_m >= 0.0):
         raise InputError(
-            f"lateral_shift: expected max_slope > 0, step_m > 0, margin_m >= 0, got {max_slope}, {step_m}, {margin_m}"
+            "lateral_shift: expected max_slope > 0, step_m > 0, margin_m >= 0, slack_m >= 0, "
+            f"got {max_slope}, {step_m}, {margin_m}, {slack_m}"
         )
     if not obstacles:
         return None
-    reach = max(o.radius_m + o.safety_m for o in obstacles) + half_width_m + 0.5 * margin_m
+    reach = max(o.radius_m + o.safety_m for o in obstacles) + half_width_m + 0.5 * margin_m + slack_m
     lead = reach / max_slope
     sigma = np.arange(-lead, path.length_m + lead + step_m, step_m)
     points = np.array([path_point_ne_m(path, float(s)) for s in sigma])
@@ -166,7 +180,7 @@ def lateral_shift(
         return None
     need = np.zeros_like(sigma)
     for i in touched:
-        need[i] = nearest_free_m(lo[i], hi[i])
+        need[i] = nearest_free_m(lo[i], hi[i], slack_m)
     if not np.any(need):
         return None
     return LateralShift(sigma, spread_shift(sigma, need, max_slope))

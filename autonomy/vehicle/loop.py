@@ -84,7 +84,7 @@ from autonomy.mission.automaton import assembling
 from autonomy.obstacles.corridor import LateralShift
 from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
-from bridge.acoustic.mac import air_time_s
+from bridge.acoustic.mac import SOUND_SPEED_MPS, air_time_s
 from bridge.acoustic.messages import (
     FormationPattern,
     ModeMessage,
@@ -178,6 +178,10 @@ class VehicleSetup:
     """FORMATION_READY also needs the vehicle at this fraction of the path speed: the formation is
     assembled once it flies, not while the vehicles still spin up from rest (about a minute)."""
     acoustic_bitrate_bps: float = 80.0
+    ranging_std_m: float | None = 2.0
+    """1-sigma of a range to a neighbour from its frame's one-way travel time, the neighbour's own
+    navigation error included (it is where its NAV says it was); None: do not range."""
+    sound_speed_mps: float = SOUND_SPEED_MPS
     transmit_s: float = 20.0
     range_finder_m: float = 60.0
     """At the surface: time to take a fix and send the data before diving."""
@@ -245,7 +249,6 @@ class VehicleLoop:
         self._last_fix_t: float | None = None
         self._progress_reports: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
-        self._last_nav_sent_t = -math.inf
         self._command = ActuatorCommand(0.0, 0.0, 0.0)
         self.mode_changes: list[tuple[float, MissionMode, FormationPattern]] = []
         self._logged_map_version = 0
@@ -267,7 +270,7 @@ class VehicleLoop:
         self._t = t_s
         self._take_frames(self.board.poll())
         est = self.ekf.estimate()
-        self._health = self.ekf.health()  # once a tick: it factorises the covariance
+        self._health = self.ekf.health()
         self._take_acoustic(t_s)
         for message in self.avoid.tick(t_s):
             self.modem.send(message)
@@ -345,6 +348,7 @@ class VehicleLoop:
         for rx in self.modem.poll(t_s):
             src, msg = rx.source_id, rx.message
             if isinstance(msg, NavMessage):
+                self._range_to(t_s, msg, rx.travel_time_s)
                 seq = unwrap_seq(msg.mode_seq, self.mission.coordinator.highest_seq)
                 eligible = not msg.health & (NavHealth.ACTUATOR_FAULT | NavHealth.SENSOR_FAULT)
                 self.mission = on_heard(self.mission, src, t_s, seq, eligible)
@@ -371,6 +375,30 @@ class VehicleLoop:
 
     def _live_ids(self, t_s: float) -> frozenset[int]:
         return live_ids(self.mission.coordinator, t_s)  # this vehicle and every neighbour heard lately
+
+    def _range_to(self, t_s: float, nav: NavMessage, travel_time_s: float | None) -> None:
+        """Fuse the range to a neighbour that its frame's travel time gives, against where its NAV puts it.
+
+        Cooperative navigation (one-way travel time): each vehicle dead-reckons
+        on DVL and compass, and their drifts differ (a 0.25 deg compass bias is
+        2 m over 500 m), so two slots 12 m apart could be 6 m apart in the
+        water.  A range to where the neighbour says it was ties the two
+        estimates together: it is their relative position that the formation,
+        and the separation between vehicles, depend on.  The NAV's position is
+        the sender's at its ``t_s``, the frame's start; this vehicle's is taken
+        now, a tick after the arrival at most (0.15 m at 1.5 m/s).
+        """
+        std = self.setup.ranging_std_m
+        if std is None or travel_time_s is None or self._depth is not DepthState.SUBMERGED:
+            return
+        # The range is from the neighbour at the frame's start (where its NAV, built then, puts it) to this
+        # vehicle at the first bit's arrival; the frame is taken a whole air time later (1.6-2.7 s at
+        # 80 bps).  Both have moved on since, by much the same in formation: the neighbour is
+        # dead-reckoned to now, so their relative position, which the range measures, is kept.
+        dt = max(0.0, t_s - nav.t_s)
+        c, s = math.cos(nav.heading_rad), math.sin(nav.heading_rad)
+        at = (nav.x_m + nav.speed_mps * dt * c, nav.y_m + nav.speed_mps * dt * s)
+        self.ekf.update_range(t_s, at, travel_time_s * self.setup.sound_speed_mps, std)
 
     def _context(self) -> MissionContext:
         live = self._live_ids(self._t)
@@ -582,10 +610,10 @@ class VehicleLoop:
         return any(isinstance(m, ModeMessage | SurfaceMessage) for m in self.modem.queue.pending())
 
     def _tell_fleet(self, t_s: float, est: Estimate) -> None:
-        cycle = self.modem.schedule.cycle_s
-        if t_s - self._last_nav_sent_t < cycle:
+        # The NAV is built as this vehicle's slot opens, so it says where the vehicle is when the frame
+        # starts: queued a TDMA cycle early it was up to 14 s (20 m) old on arrival, too old to range against.
+        if not self.modem.slot_open(t_s):
             return
-        self._last_nav_sent_t = t_s
         health = NavHealth.OK if self._health is Health.OK else NavHealth.ESTIMATOR_DEGRADED
         if self._health is Health.FAILED:
             health |= NavHealth.SENSOR_FAULT

@@ -38,6 +38,8 @@ class ReceivedMessage:
     """When this modem's ``poll`` took the frame, on the receiver's clock."""
     sequence: int
     message: AcousticMessage
+    travel_time_s: float | None = None
+    """The frame's one-way travel time, when the modem measured it (transport.Arrival)."""
 
 
 class AcousticModem:
@@ -72,6 +74,13 @@ class AcousticModem:
             self.counters[f"drop.{event.value}"] += 1
         return True
 
+    def slot_open(self, t_s: float) -> bool:
+        """Whether :meth:`tick` at ``t_s`` may transmit: inside this vehicle's slot, nothing sent in it yet.
+
+        What a caller checks to hand over its freshest state just before the frame is built.
+        """
+        return self.schedule.may_start(self.vehicle_id, t_s) and self.schedule.slot_number(t_s) != self._last_slot
+
     def tick(self, t_s: float) -> bytes | None:
         """Transmit one frame if ``t_s`` is inside this vehicle's slot and nothing was sent in it; the frame."""
         if not self.schedule.may_start(self.vehicle_id, t_s):
@@ -95,7 +104,7 @@ class AcousticModem:
     def poll(self, t_s: float) -> list[ReceivedMessage]:
         """Every message of every valid frame delivered since the last call, stamped ``t_s``; never raises."""
         out: list[ReceivedMessage] = []
-        for data in self.transport.receive():
+        for data, travel_time_s in self.transport.receive():
             try:
                 frame = self.codec.decode(data, t_s)
             except AcousticDecodeError as exc:
@@ -108,7 +117,7 @@ class AcousticModem:
             self.counters["rx.bytes"] += len(data)
             for m in frame.messages:
                 self.counters[f"rx.{schema_of(m).type.name.lower()}"] += 1
-                out.append(ReceivedMessage(frame.source_id, t_s, frame.sequence, m))
+                out.append(ReceivedMessage(frame.source_id, t_s, frame.sequence, m, travel_time_s))
         return out
 
     def close(self) -> None:

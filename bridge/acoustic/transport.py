@@ -25,7 +25,7 @@ import queue
 import re
 from collections import deque
 from pathlib import Path
-from typing import Literal, Protocol, Self
+from typing import Literal, NamedTuple, Protocol, Self
 
 import zenoh
 from pydantic import Field
@@ -35,6 +35,7 @@ from bridge.tomlconfig import FileSection
 
 __all__ = [
     "AcousticTransport",
+    "Arrival",
     "MemoryAcousticTransport",
     "ZenohAcousticTransport",
     "ZenohLinkConfig",
@@ -49,11 +50,25 @@ __all__ = [
 _FLEET_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 
 
+class Arrival(NamedTuple):
+    """A frame as the modem hands it up, with the one-way travel time it measured, if it did.
+
+    Modems on synchronised clocks (a PPS-disciplined clock, as WHOI's
+    Micro-Modem uses for one-way travel-time navigation) time each frame's
+    arrival against its known transmission start: range = c x travel time.
+    None where the modem did not measure it (over Zenoh the channel process
+    does not attach it yet).
+    """
+
+    frame: bytes
+    travel_time_s: float | None = None
+
+
 class AcousticTransport(Protocol):
     def send(self, frame: bytes, t_s: float) -> None:
         """Put one frame in the water, starting at ``t_s`` on the sender's clock."""
 
-    def receive(self) -> list[bytes]:
+    def receive(self) -> list[Arrival]:
         """Every frame the channel has delivered since the last call, oldest first; never blocks."""
 
     def close(self) -> None: ...
@@ -92,14 +107,14 @@ class MemoryAcousticTransport:
     def __init__(self, vehicle_id: int) -> None:
         self.vehicle_id = vehicle_id
         self._sent: list[tuple[float, bytes]] = []
-        self._inbox: deque[bytes] = deque()
+        self._inbox: deque[Arrival] = deque()
         self.closed = False
 
     def send(self, frame: bytes, t_s: float) -> None:
         if not self.closed:
             self._sent.append((t_s, bytes(frame)))
 
-    def receive(self) -> list[bytes]:
+    def receive(self) -> list[Arrival]:
         out = list(self._inbox)
         self._inbox.clear()
         return out
@@ -109,9 +124,9 @@ class MemoryAcousticTransport:
         out, self._sent = self._sent, []
         return out
 
-    def deliver(self, frame: bytes) -> None:
+    def deliver(self, frame: bytes, travel_time_s: float | None = None) -> None:
         if not self.closed:
-            self._inbox.append(frame)
+            self._inbox.append(Arrival(frame, travel_time_s))
 
     def close(self) -> None:
         self.closed = True
@@ -210,11 +225,11 @@ class ZenohAcousticTransport:
             self._publisher.put(frame)
             self.frames_sent += 1
 
-    def receive(self) -> list[bytes]:
-        out: list[bytes] = []
+    def receive(self) -> list[Arrival]:
+        out: list[Arrival] = []
         while True:
             try:
-                out.append(self._frames.get_nowait())
+                out.append(Arrival(self._frames.get_nowait()))
             except queue.Empty:
                 self.frames_received += len(out)
                 return out
