@@ -423,7 +423,7 @@ class VehicleLoop:
         if self._surfacings and t_s >= self._surfacings[0][0]:
             self._surfacing_vehicle = self._surfacings[0][1]
             events.append(MissionEvent.SURFACE_DUE)
-        if mode is MissionMode.C and not self.formation.in_transition(t_s):
+        if mode is MissionMode.C and not self.formation.in_transition(t_s) and self._formed(t_s, est):
             events.append(MissionEvent.FORMATION_RESTORED)
         sigma = self.progress.sigma_m
         now = self._extents[self.formation.pattern]
@@ -520,12 +520,43 @@ class VehicleLoop:
         """
         return self.avoid.shift(self.path, self._extents[self.formation.pattern][1])
 
+    def _formed(self, t_s: float, est: Estimate) -> bool:
+        """This vehicle, and every neighbour as last heard (dead-reckoned), near its slot in the pattern.
+
+        The blend of the offsets ending is not the pattern restored: the last vehicle of the
+        longitudinal line still has 14 m to make up to its triangle slot (paper-fig6: 18 m of slot
+        error in A).  A neighbour's position is up to a TDMA cycle old, hence twice the tolerance.
+        """
+        if self._slot_error_m(t_s, est) >= self.setup.ready_tolerance_m:
+            return False
+        shift = self._shift(t_s)
+        for report in self._neighbour_reports.values():
+            if report.vehicle_id not in self.setup.fleet_ids or t_s - report.t_s > self.setup.coordination.max_age_s:
+                continue
+            dt = t_s - report.t_s
+            x = report.position_ne_m[0] + report.speed_mps * dt * math.cos(report.heading_rad)
+            y = report.position_ne_m[1] + report.speed_mps * dt * math.sin(report.heading_rad)
+            slot = slot_reference(
+                self.path,
+                self.formation,
+                report.vehicle_id,
+                self.progress,
+                t_s,
+                shift=None if shift is None else shift.at,
+            )
+            if math.hypot(x - slot.point_ne_m[0], y - slot.point_ne_m[1]) >= 2.0 * self.setup.ready_tolerance_m:
+                return False
+        return True
+
     def _assembling(self) -> bool:
         """In the LOITER that assembles the formation at the start (not an operator's hold or a wait)."""
         return self.mode is MissionMode.LOITER and assembling(self.mission.automaton, self._context())
 
     def _slot_error_m(self, t_s: float, est: Estimate) -> float:
-        ref = slot_reference(self.path, self.formation, self.id, self.progress, t_s)
+        shift = self._shift(t_s) if self.mode in _PATH_MODES else None
+        ref = slot_reference(
+            self.path, self.formation, self.id, self.progress, t_s, shift=None if shift is None else shift.at
+        )
         return math.hypot(est.x_m - ref.point_ne_m[0], est.y_m - ref.point_ne_m[1])
 
     def _steer(self, t_s: float, est: Estimate) -> tuple[tuple[float, float], ControlDecision | None]:
