@@ -79,7 +79,7 @@ class MissionEvent(Enum):
     START = auto()
     """The operator started the mission (MAVLink MISSION_START): IDLE -> LOITER, assemble the formation."""
     FORMATION_READY = auto()
-    """Every live vehicle is within tolerance of its slot while loitering at the start (level)."""
+    """Assembling at the start, this vehicle is at speed within tolerance of its slot (level)."""
     OBSTACLE_IN_RANGE = auto()
     """The obstacle map holds an obstacle, not yet decided on, within range-finder range ahead of the formation."""
     PASSAGE_WIDE = auto()
@@ -91,7 +91,7 @@ class MissionEvent(Enum):
     PASSAGE_CLEARED = auto()
     """Every vehicle is past the thin passage (C: time to restore the mission's pattern)."""
     FORMATION_RESTORED = auto()
-    """The blend back to the mission's pattern has finished."""
+    """The blend back to the mission's pattern has finished and every vehicle, as last heard, is near its slot."""
     SURFACE_DUE = auto()
     """A scheduled (``[[surfacing]]``) or commanded surfacing of ``MissionContext.surfacing_vehicle`` is due (level)."""
     SURFACED = auto()

@@ -118,6 +118,10 @@ HOLD_SPEED_MPS = 0.3
 """Below this the slot reference counts as still."""
 HOLD_RADIUS_M = 5.0
 """Within this of a still slot (or past it) the vehicle coasts."""
+END_RUN_M = 40.0
+"""How far past the last waypoint the virtual point runs before it stops."""
+END_DECELERATION_MPS2 = 0.03
+"""Its deceleration there: from 1.5 m/s over the last 37 m, so the vehicles are slow when their slots stop."""
 LOITER_RADIUS_M = 10.0
 LOITER_SPEED_MPS = 1.0
 
@@ -570,6 +574,8 @@ class VehicleLoop:
             and self._depth is not DepthState.SURFACED
         )
         nominal = self.setup.speed_mps if self._running and (mode in _SUBMERGED_MODES or flying_up) else 0.0
+        to_stop_m = self.path.length_m + END_RUN_M - self.progress.sigma_m
+        nominal = min(nominal, math.sqrt(2.0 * END_DECELERATION_MPS2 * max(to_stop_m, 0.0)))
         if nominal > 0.0:
             if self._running_since is None:
                 self._running_since = t_s
@@ -584,10 +590,11 @@ class VehicleLoop:
             self.setup.coordination,
             own_id=self.id,
             measured_m=measured if nominal > 0.0 else None,
-            # Past the last waypoint the formation flies on along the last leg, intact, until the
-            # coordinator's D reaches every vehicle (up to a TDMA cycle): a formation that stopped
-            # there would have its trailing vehicles coast into the ones ahead.
-            path_length_m=math.inf,
+            # Past the last waypoint the virtual point runs on END_RUN_M and stops, slowing on the way,
+            # on every vehicle alike without a word on the link: the coordinator's D reaches the others
+            # up to a TDMA cycle late (56 s for 12), and a formation that flew on until it heard D had
+            # the first to surface and stop run into by those still flying behind it.
+            path_length_m=self.path.length_m + END_RUN_M,
         )
         if nominal == 0.0:
             self.progress = ProgressState(t_s, self.progress.sigma_m, 0.0)
