@@ -62,6 +62,20 @@ def test_each_vehicle_leaves_an_mcap_log_and_the_run_a_picture(run: Path) -> Non
     assert (run / "tracks.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
+def test_over_a_lossy_link_every_vehicle_gets_every_decision_and_flies_the_mission(tmp_path: Path) -> None:
+    """30 % of frames lost: a vehicle that misses a MODE frame is re-told until its NAV says it follows it."""
+    text = (ROOT / "config" / "scenarios" / "lossy-link.toml").read_text()
+    short = text.replace("[[0.0, 0.0], [400.0, 0.0]]", "[[0.0, 0.0], [200.0, 0.0]]")
+    assert short != text
+    (tmp_path / "lossy.toml").write_text(short)
+    assert main(["sim", str(tmp_path / "lossy.toml"), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["acoustic"]["lost"].get("random", 0) > 0
+    assert summary["final_modes"] == {"1": "RECOVERY", "2": "RECOVERY", "3": "RECOVERY"}
+    assert summary["reached_goal"] is True and summary["collisions"] == 0
+
+
 def test_an_invalid_scenario_is_refused_naming_the_key(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text((ROOT / "config" / "scenarios" / "survey-line.toml").read_text() + "\n[wind]\nspeed = 1\n")

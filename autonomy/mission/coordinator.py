@@ -12,8 +12,9 @@ Rules (docs/automaton.md repeats them):
    outcome as a :class:`ModeDecision`.
 3. Decisions are numbered.  A new decision takes the sequence number one
    above the highest this vehicle has heard anywhere: in decisions, and in the
-   ``mode_seq`` its neighbours report in their NAV messages.  So a vehicle
-   that takes over after the coordinator's silence continues the sequence.
+   ``mode_seq`` its neighbours report in their NAV messages (the sequence of
+   the decision each follows).  So a vehicle that takes over after the
+   coordinator's silence continues the sequence.
 4. Every vehicle follows the newest decision it has heard: the higher
    sequence number; on equal numbers (two vehicles that each thought itself
    coordinator during a handover) the lower issuer id, the one rule 2 names.

@@ -552,6 +552,10 @@ class VehicleLoop:
                 return False
         return True
 
+    def _followed_seq(self) -> int:
+        latest = self.mission.coordinator.latest
+        return 0 if latest is None else latest.seq
+
     def _assembling(self) -> bool:
         """In the LOITER that assembles the formation at the start (not an operator's hold or a wait)."""
         return self.mode is MissionMode.LOITER and assembling(self.mission.automaton, self._context())
@@ -666,7 +670,11 @@ class VehicleLoop:
                 est.psi_rad,
                 min(speed, 3.0),
                 self.progress.sigma_m,
-                self.mission.coordinator.highest_seq % 256,
+                # The decision this vehicle follows, not the highest number it has heard of: a vehicle
+                # that learnt a newer number from a neighbour's NAV but never got that MODE frame must
+                # still look behind to the coordinator, who re-broadcasts (lossy-link: one stayed in the
+                # start's LOITER all mission).
+                self._followed_seq() % 256,
                 health,
             )
         )
