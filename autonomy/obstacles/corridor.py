@@ -171,7 +171,12 @@ def lateral_shift(
         return None
     reach = max(o.radius_m + o.safety_m for o in obstacles) + half_width_m + 0.5 * margin_m + slack_m
     lead = reach / max_slope
-    sigma = np.arange(-lead, path.length_m + lead + step_m, step_m)
+    # Only the stretch of path the obstacles can reach, and their ramps, is gridded (path points are
+    # scalar Python: the whole of a long path, recomputed as the map changes, cost 10 ms a time).
+    along, _, _ = path.project(np.array([o.center_ne_m for o in obstacles], dtype=np.float64))
+    lo_m = max(-lead, float(along.min()) - reach - lead)
+    hi_m = min(path.length_m + lead, float(along.max()) + reach + lead)
+    sigma = np.arange(lo_m, hi_m + step_m, step_m)
     points = np.array([path_point_ne_m(path, float(s)) for s in sigma])
     headings = np.array([path_heading_rad(path, float(s)) for s in sigma])
     lo, hi = blocked_intervals(points, headings, obstacles, half_width_m + 0.5 * margin_m)

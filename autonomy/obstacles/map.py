@@ -417,6 +417,9 @@ class ObstacleMap:
         self._filed: dict[tuple[int, int], int] = {}  # (sender, its obstacle id) -> the track holding that report
         self._next_id = 1
         self._version = 0
+        # What obstacles() and records() hand out, built once per change (the loop asks several times a tick).
+        self._records: tuple[MappedObstacle, ...] | None = None
+        self._obstacles: tuple[CircleObstacle, ...] | None = None
 
     @property
     def version(self) -> int:
@@ -521,11 +524,16 @@ class ObstacleMap:
 
     def obstacles(self) -> tuple[CircleObstacle, ...]:
         """The obstacles for the controller: keep-clear circles with d_s, in id order."""
-        return tuple(CircleObstacle(r.center_ne_m, r.keep_clear_radius_m, self.config.safety_m) for r in self.records())
+        if self._obstacles is None:
+            d_s = self.config.safety_m
+            self._obstacles = tuple(CircleObstacle(r.center_ne_m, r.keep_clear_radius_m, d_s) for r in self.records())
+        return self._obstacles
 
     def records(self) -> tuple[MappedObstacle, ...]:
         """Every obstacle with its provenance, in id order."""
-        return tuple(self._record(t) for _, t in sorted(self._tracks.items()))
+        if self._records is None:
+            self._records = tuple(self._record(t) for _, t in sorted(self._tracks.items()))
+        return self._records
 
     def sightings_to_share(self, sender_id: int, t_s: float) -> tuple[ObstacleSighting, ...]:
         """Own obstacles new or changed (by more than the threshold) since last shared, as OBSTACLE contents.
@@ -680,7 +688,8 @@ class ObstacleMap:
         return shift > thr or abs(a.radius_m - b.radius_m) > thr
 
     def _finish(self, created: list[int], refined: list[int], removed: list[int]) -> MapUpdate:
-        """Bump the version for what changed enough; report it."""
+        """Bump the version for what changed enough; report it.  Every change to the tracks ends here."""
+        self._records = self._obstacles = None
         significant = bool(created or removed)
         for oid in dict.fromkeys(created + refined):
             track = self._tracks.get(oid)
