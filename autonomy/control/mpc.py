@@ -61,6 +61,7 @@ from autonomy.control.cost import (
 )
 from autonomy.control.types import (
     NO_CONTEXT,
+    ContextSource,
     ControlContext,
     ControlDecision,
     ControllerName,
@@ -69,6 +70,7 @@ from autonomy.control.types import (
     LegReference,
     LoiterReference,
     Reference,
+    resolve_context,
 )
 from autonomy.lookup.frames import loiter_frame
 from autonomy.lookup.tables import BodyCloud, LookupTables, SpeedBlend
@@ -90,7 +92,7 @@ class Controller(Protocol):
     @property
     def name(self) -> ControllerName: ...
 
-    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision: ...
+    def step(self, est: Estimate, reference: Reference, context: ContextSource = NO_CONTEXT) -> ControlDecision: ...
 
     def reset(self) -> None: ...
 
@@ -376,7 +378,7 @@ class AsMpc:
     def _tube(self, est: Estimate) -> tuple[bool, float, float]:
         return False, 0.0, 0.0
 
-    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision:
+    def step(self, est: Estimate, reference: Reference, context: ContextSource = NO_CONTEXT) -> ControlDecision:
         t_start = self.timer()
         plan = self._plan
         if not est.is_finite():
@@ -401,7 +403,7 @@ class AsMpc:
             if off:
                 reason = DecisionReason.TUBE
         if reason is not DecisionReason.HELD or plan is None:  # (no plan: reason is FIRST)
-            plan = self._lookup(est, reference, context)
+            plan = self._lookup(est, reference, resolve_context(context))
             self._plan = plan
         return ControlDecision(
             t_s=est.t_s,

@@ -10,6 +10,7 @@ neighbours' predicted positions and, when a leg is blocked, the detour field.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import overload
@@ -103,6 +104,14 @@ class ControlContext:
 
 NO_CONTEXT = ControlContext()
 """Open water, alone."""
+
+ContextSource = ControlContext | Callable[[], ControlContext]
+"""A context, or how to build one: a controller that holds its plan between re-plans builds it only when it
+re-plans (the vehicle loop's neighbour predictions and detour field are most of its tick's geometry)."""
+
+
+def resolve_context(source: ContextSource) -> ControlContext:
+    return source() if callable(source) else source
 
 
 class ControlStatus(StrEnum):

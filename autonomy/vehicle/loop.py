@@ -420,9 +420,7 @@ class VehicleLoop:
         mode = self.mode
         if self._health is Health.FAILED:
             events.append(MissionEvent.FAULT)
-        at_speed = est.u_mps >= self.setup.ready_speed_fraction * self.setup.speed_mps
-        ready = (not self._assembling() or at_speed) and self._slot_error_m(t_s, est) < self.setup.ready_tolerance_m
-        if mode is MissionMode.LOITER and ready:
+        if mode is MissionMode.LOITER and self._ready(t_s, est):
             events.append(MissionEvent.FORMATION_READY)
         if self._surfacings and t_s >= self._surfacings[0][0]:
             self._surfacing_vehicle = self._surfacings[0][1]
@@ -523,6 +521,13 @@ class VehicleLoop:
         round the outside instead.
         """
         return self.avoid.shift(self.path, self._extents[self.formation.pattern][1])
+
+    def _ready(self, t_s: float, est: Estimate) -> bool:
+        """In LOITER: near its slot, and when assembling at the start also at speed."""
+        at_speed = est.u_mps >= self.setup.ready_speed_fraction * self.setup.speed_mps
+        if self._assembling() and not at_speed:
+            return False
+        return self._slot_error_m(t_s, est) < self.setup.ready_tolerance_m
 
     def _formed(self, t_s: float, est: Estimate) -> bool:
         """This vehicle, and every neighbour as last heard (dead-reckoned), near its slot in the pattern.
@@ -629,18 +634,22 @@ class VehicleLoop:
                 return slot.point_ne_m, None
             leg = LegReference(leg.start_ne_m, leg.end_ne_m, leg.along_m, leg.t_s, 0.8)
         tables = self.setup.tables
-        horizon_end = t_s + float(tables.sample_times_s[-1])
-        neighbours = predict_neighbours(
-            self._neighbour_reports.values(),
-            t_s,
-            tables.sample_times_s,
-            self.id,
-            self.path,
-            self.formation,
-            self.progress.sigma_at(horizon_end),
-        )
-        field = self.avoid.field(est, leg, t_s)
-        decision = self.controller.step(est, leg, ControlContext(self.avoid.obstacles, neighbours, field))
+
+        def context() -> ControlContext:
+            # Built only when the controller re-plans (every 0.5 s, or on leaving its tube), not every tick.
+            horizon_end = t_s + float(tables.sample_times_s[-1])
+            neighbours = predict_neighbours(
+                self._neighbour_reports.values(),
+                t_s,
+                tables.sample_times_s,
+                self.id,
+                self.path,
+                self.formation,
+                self.progress.sigma_at(horizon_end),
+            )
+            return ControlContext(self.avoid.obstacles, neighbours, self.avoid.field(est, leg, t_s))
+
+        decision = self.controller.step(est, leg, context)
         self._command = ActuatorCommand(t_s, decision.rpm, decision.rudder_rad)
         self.board.send(self._command)
         return slot.point_ne_m, decision

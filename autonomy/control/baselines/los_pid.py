@@ -24,7 +24,7 @@ from typing import ClassVar
 from autonomy.control.config import DEFAULT_SETTINGS, LosPidConfig
 from autonomy.control.types import (
     NO_CONTEXT,
-    ControlContext,
+    ContextSource,
     ControlDecision,
     ControllerName,
     ControlStatus,
@@ -75,7 +75,7 @@ class LosPid:
         e = math.hypot(dx, dy) - c.loiter_radius_m  # outside the circle is "starboard" of a clockwise loop
         return theta + math.pi / 2 + math.atan2(-e, c.lookahead_m), 0.0
 
-    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision:
+    def step(self, est: Estimate, reference: Reference, context: ContextSource = NO_CONTEXT) -> ControlDecision:
         t0 = self.timer()
         if not est.is_finite():
             return ControlDecision(est.t_s, *self._last, ControlStatus.BAD_INPUT, False, DecisionReason.HELD)

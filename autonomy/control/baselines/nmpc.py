@@ -79,13 +79,14 @@ from autonomy.control.cost import leg_situation
 from autonomy.control.mpc import Timer
 from autonomy.control.types import (
     NO_CONTEXT,
-    ControlContext,
+    ContextSource,
     ControlDecision,
     ControllerName,
     ControlStatus,
     DecisionReason,
     LegReference,
     Reference,
+    resolve_context,
 )
 from autonomy.lookup.near_field import discount_rate_per_s, tracking_cost_to_go
 from autonomy.lookup.tables import LookupTables, SpeedBlend
@@ -469,7 +470,7 @@ class Nmpc:
 
     # ------------------------------------------------------------------ step
 
-    def step(self, est: Estimate, reference: Reference, context: ControlContext = NO_CONTEXT) -> ControlDecision:
+    def step(self, est: Estimate, reference: Reference, context: ContextSource = NO_CONTEXT) -> ControlDecision:
         """Solve every Delta (FIRST, then PERIOD), hold the first control in between (HELD).
 
         A non-finite estimate, a non-finite leg or a loiter reference (the
@@ -498,7 +499,7 @@ class Nmpc:
             reason = DecisionReason.HELD
         else:  # a clock that stepped back re-plans too
             reason = DecisionReason.FIRST if plan is None else DecisionReason.PERIOD
-            plan = self._solve(est, reference, context.obstacles)
+            plan = self._solve(est, reference, resolve_context(context).obstacles)
             self._plan = plan
         return ControlDecision(
             t_s=est.t_s,
