@@ -148,7 +148,7 @@ class MemoryTransport:
     def receive(self) -> list[bytes]:
         out = list(self._inbox)
         self._inbox.clear()
-        self.bytes_received += sum(len(d) for d in out)
+        self.bytes_received += sum(map(len, out))
         return out
 
     def close(self) -> None:

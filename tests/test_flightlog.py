@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from dataclasses import replace
+from enum import Enum
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from mcap.writer import CompressionType, IndexType, Writer
 
 from autonomy.control.types import ControlDecision, ControlStatus, DecisionReason
 from autonomy.estimation.ekf import Health
@@ -18,6 +25,7 @@ from autonomy.records import CircleObstacle, Estimate
 from bridge.errors import InputError, RasauvError
 from bridge.flightlog import FlightLogReader, FlightLogWriter, LogFileError, log_topics, read_log
 from bridge.flightlog.schemas import ESTIMATOR_STATE
+from bridge.flightlog.writer import _finite, _json_default, _McapWriter, encode_payload
 from bridge.records import (
     ActuatorCommand,
     ActuatorFault,
@@ -32,6 +40,7 @@ from bridge.records import (
 )
 
 OBSTACLE = CircleObstacle((60.0, 5.0), 20.0, 4.0)
+_FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _decision(t: float, relooked: bool = True, compute_ms: float = 0.1, n_feasible: int = 30) -> ControlDecision:
@@ -160,6 +169,95 @@ def test_chunks_close_on_log_time(tmp_path: Path) -> None:
         for i in range(101):
             w.write("/e", i * 0.1, {"t_s": i * 0.1})
         assert w.stats().chunks == 9  # a chunk of 1 s closes on the message 1 s past its first (11 messages)
+
+
+@_FAST
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(1, 4),  # channel
+            st.integers(-5_000_000, 100_000_000),  # log time step (ns): now and then backwards
+            st.binary(max_size=120),
+            st.integers(0, 2**32 - 1),  # sequence
+            st.integers(0, 19).map(lambda k: k == 0),  # flush after it (now and then: chunks must fill too)
+        ),
+        max_size=120,
+    ),
+    st.sampled_from([IndexType.ALL, IndexType.ALL & ~IndexType.MESSAGE, IndexType.NONE]),
+    st.sampled_from([4 * 1024 * 1024, 300]),
+)
+def test_the_writer_writes_the_bytes_mcaps_own_writer_writes(
+    messages: list[tuple[int, int, bytes, int, bool]], index_types: IndexType, chunk_size: int
+) -> None:
+    def write(writer_class: type[Writer]) -> bytes:
+        out = io.BytesIO()
+        writer = writer_class(out, chunk_size=chunk_size, compression=CompressionType.ZSTD, index_types=index_types)
+        writer.start(profile="", library="rasauv")
+        schema = writer.register_schema(name="s", encoding="jsonschema", data=b"{}")
+        for topic in ("/a", "/b", "/c", "/d"):
+            writer.register_channel(topic=topic, message_encoding="json", schema_id=schema)
+        t_ns = 0
+        for channel, step, data, sequence, flush in messages:
+            t_ns = max(0, t_ns + step)
+            writer.add_message(channel, t_ns, data, t_ns + 1, sequence)
+            if flush:
+                writer.flush()  # type: ignore[no-untyped-call]
+        writer.finish()  # type: ignore[no-untyped-call]
+        return out.getvalue()
+
+    assert write(_McapWriter) == write(Writer)
+
+
+def test_an_unchunked_writer_falls_back_to_mcaps_own_add_message() -> None:
+    def write(writer_class: type[Writer]) -> bytes:
+        out = io.BytesIO()
+        writer = writer_class(out, use_chunking=False)
+        writer.start(profile="", library="rasauv")
+        channel = writer.register_channel(topic="/a", message_encoding="json", schema_id=0)
+        for i in range(5):
+            writer.add_message(channel, i, b"{}", i)
+        writer.finish()  # type: ignore[no-untyped-call]
+        return out.getvalue()
+
+    assert write(_McapWriter) == write(Writer)
+
+
+class _Colour(Enum):
+    RED = "red"
+
+
+_PAYLOADS: list[dict[str, Any]] = [
+    {"t_s": 0.1, "x": 1.0, "n": 3, "ok": True, "name": 'A \u00e9 "q"', "none": None},
+    {"t_s": 1e-300, "big": 1.7976931348623157e308, "neg": -0.0, "f32": float(np.float32(0.02))},
+    {"nan": math.nan, "inf": math.inf, "ninf": -math.inf, "list": [1.0, math.nan, {"deep": math.inf}]},
+    {"np": np.float64(-3.7954934286914987), "i64": np.int64(7), "f32": np.float32(0.5), "b": np.bool_(True)},
+    {"enum": _Colour.RED, "health": Health.OK, "mode": MissionMode.A, "nested": {"a": [{"b": (1, 2)}]}},
+    {},
+]
+
+
+@pytest.mark.parametrize("payload", _PAYLOADS)
+def test_payloads_encode_as_json_dumps_with_non_finite_numbers_as_null(payload: dict[str, Any]) -> None:
+    def reference(value: Any) -> bytes:
+        try:
+            text = json.dumps(value, separators=(",", ":"), allow_nan=False, default=_json_default)
+        except ValueError:
+            text = json.dumps(_finite(value), separators=(",", ":"), allow_nan=False, default=_json_default)
+        return text.encode()
+
+    assert encode_payload(payload) == reference(payload)
+
+
+def test_a_payload_json_cannot_carry_is_a_type_error() -> None:
+    with pytest.raises(TypeError):
+        encode_payload({"x": object()})
+
+
+@pytest.mark.parametrize("bits", range(8))
+def test_fault_names_are_the_flags_set(bits: int) -> None:
+    faults = ActuatorFault(bits)
+    names = T.frame_payload(ActuatorFrame(0.0, 0.0, 0.0, faults))["fault_names"]
+    assert names == [f.name for f in ActuatorFault if f and f in faults]
 
 
 def test_a_file_that_is_not_mcap_raises_a_project_error_naming_it(tmp_path: Path) -> None:

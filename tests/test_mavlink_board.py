@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -531,3 +533,129 @@ def test_from_config_names_the_bad_key() -> None:
         from_config(MavlinkWireConfig(peer="nohost"), VEHICLE, SCALE, _clock)
     with pytest.raises(ConfigError, match="bind, peer"):
         from_config(MavlinkWireConfig(), VEHICLE, SCALE, _clock)
+
+
+# ------------------------------------------------------------------ the codec's shortcuts are pymavlink's results
+
+
+def _plain_codec(system_id: int, component_id: int) -> Any:
+    """pymavlink's own codec, configured as new_codec configures ours."""
+    codec = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    codec.robust_parsing = True
+    return codec
+
+
+_FIELD_VALUES: dict[str, st.SearchStrategy[Any]] = {
+    "float": st.floats(width=32) | st.just(0.0),
+    "double": st.floats() | st.just(0.0),
+    "char": st.binary(max_size=1),
+    **{f"uint{n}_t": st.integers(0, 2**n - 1) | st.just(0) for n in (8, 16, 32, 64)},
+    **{f"int{n}_t": st.integers(-(2 ** (n - 1)), 2 ** (n - 1) - 1) for n in (8, 16, 32, 64)},
+}
+
+
+@st.composite
+def any_message(draw: st.DrawFn) -> Any:
+    """Any message of the dialect, every field drawn (arrays with trailing zeros, strings short or full)."""
+    cls = draw(st.sampled_from(sorted(mavlink.mavlink_map.values(), key=lambda c: c.id)))
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+    args = []
+    for name, kind in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        n = lengths[name]
+        if kind == "char":
+            args.append(draw(st.binary(max_size=max(n, 1)).map(lambda b: b.replace(b"\x00", b"a"))))
+        elif n:
+            args.append(draw(st.lists(_FIELD_VALUES[kind], min_size=n, max_size=n)))
+        else:
+            args.append(draw(_FIELD_VALUES[kind]))
+    return cls(*args)
+
+
+def _same_message(ours: Any, theirs: Any) -> None:
+    """Same class, same fields (NaN equal to NaN), same header and buffers: the object pymavlink builds."""
+    assert type(ours) is type(theirs)
+    if ours.get_type() == "BAD_DATA":
+        assert (ours.reason, bytes(ours.data)) == (theirs.reason, bytes(theirs.data))
+        return
+    assert vars(ours._header) == vars(theirs._header)
+    assert vars(ours).keys() == vars(theirs).keys()
+    for key, value in vars(ours).items():
+        other = vars(theirs)[key]
+        if key != "_header":
+            assert repr(value) == repr(other), key  # repr: NaN fields compare equal, types must match
+
+
+@_FAST
+@given(any_message(), st.integers(0, 255))
+def test_the_codec_packs_the_bytes_pymavlink_packs(msg: Any, seq: int) -> None:
+    codec = new_codec(VEHICLE, BOARD_COMPONENT_ID)
+    codec.seq = seq
+    assert codec.pack(msg) == bytes(msg.pack(codec))
+
+
+def test_a_signing_codec_packs_through_pymavlink() -> None:
+    codec = new_codec(VEHICLE, BOARD_COMPONENT_ID)
+    codec.signing.secret_key, codec.signing.sign_outgoing, codec.signing.timestamp = bytes(32), True, 1000
+    data = codec.pack(mavlink.MAVLink_heartbeat_message(12, 0, 129, 2, 4, 3))
+    assert data[2] & mavlink.MAVLINK_IFLAG_SIGNED and len(data) == 12 + 9 + 13
+
+
+def _parses_alike(datagram: bytes) -> None:
+    """Our codec and pymavlink's: the same messages (or bad data, same reason), the same parser state and counts."""
+    ours, theirs = new_codec(VEHICLE, 191), _plain_codec(VEHICLE, 191)
+    got, expected = ours.parse_buffer(datagram), theirs.parse_buffer(datagram)
+    assert (got is None) == (expected is None)
+    assert len(got or []) == len(expected or [])
+    for a, b in zip(got or [], expected or [], strict=True):
+        _same_message(a, b)
+    state = ("buf", "buf_index", "expected_length", "have_prefix_error")
+    counts = ("total_bytes_received", "total_packets_received", "total_receive_errors")
+    for name in state + counts:
+        assert getattr(ours, name) == getattr(theirs, name), name
+
+
+@_FAST
+@given(any_message(), st.integers(0, 255))
+def test_the_codec_decodes_every_message_as_pymavlink_does(msg: Any, seq: int) -> None:
+    codec = new_codec(VEHICLE, BOARD_COMPONENT_ID)
+    codec.seq = seq
+    _parses_alike(codec.pack(msg))
+
+
+@_FAST
+@given(st.data())
+def test_the_codec_refuses_damaged_packets_as_pymavlink_does(data: st.DataObject) -> None:
+    """Bytes changed, the packet cut short or followed by more: pymavlink's verdicts, reasons and state."""
+    packet = bytearray(new_codec(VEHICLE, BOARD_COMPONENT_ID).pack(data.draw(any_message())))
+    for _ in range(data.draw(st.integers(0, 3))):
+        packet[data.draw(st.integers(0, len(packet) - 1))] = data.draw(st.integers(0, 255))
+    cut = data.draw(st.one_of(st.just(len(packet)), st.integers(1, len(packet))))
+    _parses_alike(bytes(packet[:cut]) + data.draw(st.one_of(st.just(b""), st.binary(max_size=3))))
+
+
+def test_the_codec_leaves_signed_packets_to_pymavlink() -> None:
+    signer = new_codec(VEHICLE, BOARD_COMPONENT_ID)
+    signer.signing.secret_key, signer.signing.sign_outgoing, signer.signing.timestamp = bytes(32), True, 1000
+    signed = signer.pack(mavlink.MAVLink_heartbeat_message(12, 0, 129, 2, 4, 3))
+    for key in (None, bytes(32), bytes(range(32))):
+        ours, theirs = new_codec(VEHICLE, 191), _plain_codec(VEHICLE, 191)
+        ours.signing.secret_key = theirs.signing.secret_key = key
+        got, expected = ours.parse_buffer(signed), theirs.parse_buffer(signed)
+        _same_message(got[0], expected[0])
+        assert ours.signing.sig_count == theirs.signing.sig_count == 1
+
+
+@pytest.mark.parametrize(
+    "angle",
+    [0.0, -0.0, math.pi, -math.pi, 2 * math.pi, -3 * math.pi, 1e300, -1e300, 5e-324, math.nan, math.inf, -math.inf]
+    + [float(x) for x in (3.1415927, -3.1415927)]  # float32 pi read back
+    + [k * 0.7 - 20.0 for k in range(60)],
+)
+def test_the_scalar_wrap_is_the_projects_wrap_pi_bit_for_bit(angle: float) -> None:
+    from bridge.angles import wrap_pi
+    from bridge.mavlink.board import _wrap_pi
+
+    with np.errstate(invalid="ignore"):
+        expected = float(wrap_pi(angle))
+    got = _wrap_pi(angle)
+    assert struct.pack("<d", got) == struct.pack("<d", expected) or (math.isnan(got) and math.isnan(expected))

@@ -9,6 +9,7 @@ track appears the right way round; ``/fix`` is geodetic.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
@@ -199,7 +200,14 @@ def command_payload(cmd: ActuatorCommand) -> dict[str, Any]:
 
 
 def _fault_names(faults: ActuatorFault) -> list[str]:
-    return [f.name for f in ActuatorFault if f and f in faults and f.name is not None]
+    return list(_fault_names_of(int(faults)))
+
+
+@functools.lru_cache(maxsize=256)
+def _fault_names_of(bits: int) -> tuple[str, ...]:
+    # walking the flag's members costs more than the rest of the frame's payload; there are 8 combinations
+    faults = ActuatorFault(bits)
+    return tuple(f.name for f in ActuatorFault if f and f in faults and f.name is not None)
 
 
 def frame_topic(frame: SensorFrame) -> str:

@@ -13,7 +13,7 @@ it saves).  A file cut short has no summary or footer; :mod:`.reader` reads
 it to the last whole chunk.
 
 The control loop does not wait for the log.  Writing inline (the default)
-costs the loop about 0.2 ms per control step of ten messages, the step that
+costs the loop about 0.1 ms per control step of ten messages, the step that
 closes a chunk about 0.7 ms: under 0.2 % of the 0.5 s step budget
 (``rasauv bench logging``), with nothing queued to lose or drop, and the
 same file on every run of the lockstep simulator.  ``threaded=True`` moves
@@ -36,14 +36,17 @@ import contextlib
 import json
 import math
 import os
+import struct
 import threading
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
 from bridge.errors import ConfigError, InputError
@@ -94,13 +97,88 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serialisable")
 
 
+def _compact_json_encoder() -> Callable[[Any], str]:
+    """``json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default)``, built once.
+
+    ``json.dumps`` with any argument builds a JSONEncoder and then the C
+    encoder under it on every call: a third of what encoding a small payload
+    cost.  The C encoder is made once here, without the circular-reference
+    check (our payloads are trees; a cyclic one still ends in RecursionError,
+    as it did); where CPython's ``_json`` is missing, one JSONEncoder is reused.
+    """
+    try:
+        from _json import make_encoder
+    except ImportError:  # pragma: no cover (CPython always has it)
+        return json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default).encode
+    encoder = make_encoder(
+        None, _json_default, json.encoder.encode_basestring_ascii, None, ":", ",", False, False, False
+    )
+    return lambda obj: "".join(encoder(obj, 0))
+
+
+_to_json = _compact_json_encoder()
+
+
 def encode_payload(payload: Mapping[str, Any]) -> bytes:
     """The payload as compact JSON, non-finite numbers as null."""
     try:
-        text = json.dumps(payload, separators=(",", ":"), allow_nan=False, default=_json_default)
+        text = _to_json(payload)
     except ValueError:  # a NaN or inf somewhere: rare, so the common path pays nothing for it
-        text = json.dumps(_finite(payload), separators=(",", ":"), allow_nan=False, default=_json_default)
+        text = _to_json(_finite(payload))
     return text.encode()
+
+
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+_MESSAGE_FIELDS_LEN = _MESSAGE_RECORD.size - 9  # the record length counts what follows opcode and length
+
+
+class _McapWriter(Writer):
+    """mcap's Writer whose ``add_message`` writes the Message record with one ``struct.pack``.
+
+    mcap 1.x writes a message in a dozen Python calls (a record object, then
+    one ``struct.pack`` and buffer write per field, and a seek back to patch
+    the length): more than encoding the JSON.  This does what its
+    ``add_message`` does (file statistics, the open chunk's times and message
+    index, closing a full chunk) and writes the same bytes, which the tests
+    check against mcap's own.  It reaches into mcap's private state, so it
+    is used only where that state is as expected; otherwise mcap's method runs.
+    """
+
+    def __init__(self, output: IO[bytes], **kwargs: Any) -> None:
+        super().__init__(output, **kwargs)
+        state = ("_Writer__statistics", "_Writer__chunk_builder", "_Writer__chunk_size")
+        builder = getattr(self, "_Writer__chunk_builder", None)
+        self._fast = all(hasattr(self, a) for a in state) and hasattr(builder, "record_writer")
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        if not self._fast:
+            super().add_message(channel_id, log_time, data, publish_time, sequence)
+            return
+        stats = self._Writer__statistics  # type: ignore[attr-defined]
+        if stats.message_count == 0 or log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+        chunk = self._Writer__chunk_builder  # type: ignore[attr-defined]
+        if chunk.num_messages == 0 or log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        index = chunk.message_indices.get(channel_id)
+        if not index:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+        records = chunk.record_writer
+        offset = records.count
+        index.records.append((log_time, offset))
+        chunk.num_messages += 1
+        record = _MESSAGE_RECORD.pack(
+            Opcode.MESSAGE, _MESSAGE_FIELDS_LEN + len(data), channel_id, sequence, log_time, publish_time
+        )
+        records.write(record + data)
+        if offset + len(record) + len(data) > self._Writer__chunk_size:  # type: ignore[attr-defined]
+            self._Writer__finalize_chunk()  # type: ignore[attr-defined]
 
 
 class FlightLogWriter:
@@ -135,7 +213,7 @@ class FlightLogWriter:
             self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 (closed by close())
         except OSError as exc:
             raise LogFileError(f"{self.path}: cannot create the flight log: {exc.strerror or exc}") from exc
-        self._mcap = Writer(
+        self._mcap = _McapWriter(
             self._file,
             chunk_size=chunk_size_bytes,
             compression=CompressionType.ZSTD,

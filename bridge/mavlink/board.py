@@ -32,7 +32,6 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Final, Self, TypeAlias
 
-from bridge.angles import wrap_pi
 from bridge.board import MavlinkWireConfig
 from bridge.errors import ConfigError, DecodeError, InputError
 from bridge.mavlink.dialect import AUTONOMY_ON_BOARD_WIRE_COMPONENT_ID, BOARD_COMPONENT_ID, mavlink, new_codec
@@ -92,6 +91,7 @@ _DEPTH_STATES: Final = {code: state for state, code in DEPTH_STATE_CODES.items()
 FAULT_SHIFT: Final = 16
 """ActuatorFault bits sit at bit 16 and up of ACTUATOR_OUTPUT_STATUS.active (bits 0, 1 = channels in use)."""
 _CHANNELS_IN_USE: Final = 0b11
+_KNOWN_FAULTS: Final = int(ActuatorFault.THRUSTER | ActuatorFault.RUDDER | ActuatorFault.COMMAND_TIMEOUT)
 _THRUSTER_CHANNEL: Final = 0
 _RUDDER_CHANNEL: Final = 1
 # SET_ACTUATOR_CONTROL_TARGET group 0 has a standard layout (roll, pitch, yaw, throttle, ...):
@@ -109,6 +109,7 @@ _NORM_TOLERANCE: Final = 1e-6
 """How far past +-1 a received normalised value may be (float32 rounding) before it is out of range."""
 _QUAT_TOLERANCE: Final = 1e-3
 _HEARTBEAT_PERIOD_S: Final = 1.0
+_TWO_PI: Final = 2.0 * math.pi
 
 
 class BoardDecodeError(DecodeError):
@@ -148,8 +149,13 @@ def _msec32(t_s: float) -> int:
 
 
 def _wrap_pi(a: float) -> float:
-    """A scalar through the project's one wrap_pi; a float32 pi read back lands on +-pi correctly."""
-    return float(wrap_pi(a))
+    """:func:`bridge.angles.wrap_pi` of one float, bit for bit, in plain floats (numpy's per-call cost was
+    a fifth of encoding a frame); a float32 pi read back lands on +-pi correctly."""
+    a = float(a)
+    if not math.isfinite(a):
+        return math.nan  # numpy's inf - inf
+    # + 0.0: numpy's float ceil of (-1, 0) is -0.0, which turns a -0.0 heading into +0.0; math.ceil's int 0 would not
+    return a - _TWO_PI * math.ceil((a - math.pi) * (1.0 / _TWO_PI)) + 0.0
 
 
 def _finite(value: float, what: str) -> float:
@@ -293,8 +299,7 @@ def message_to_frame(msg: MavMessage, scale: ActuatorLimits, t_s: float) -> Sens
         if active & _CHANNELS_IN_USE != _CHANNELS_IN_USE:
             raise BoardDecodeError("range", f"ACTUATOR_OUTPUT_STATUS.active = {active:#x}: channels 0, 1 not active")
         fault_bits = active >> FAULT_SHIFT
-        known = int(ActuatorFault.THRUSTER | ActuatorFault.RUDDER | ActuatorFault.COMMAND_TIMEOUT)
-        if fault_bits & ~known:
+        if fault_bits & ~_KNOWN_FAULTS:
             raise BoardDecodeError("range", f"ACTUATOR_OUTPUT_STATUS unknown fault bits {fault_bits:#x}")
         rpm = _unit(float(msg.actuator[_THRUSTER_CHANNEL]), "actuator[0]") * scale.rpm_max
         rudder = _unit(float(msg.actuator[_RUDDER_CHANNEL]), "actuator[1]") * scale.rudder_max_rad
@@ -318,8 +323,8 @@ def _range_frame(msg: MavMessage, t_s: float) -> RangeFrame:
     if orientation == mavlink.MAV_SENSOR_ROTATION_NONE:
         bearing = 0.0
     elif orientation == mavlink.MAV_SENSOR_ROTATION_CUSTOM:
-        w, x, y, z = (float(q) for q in msg.quaternion)
-        if not all(math.isfinite(q) for q in (w, x, y, z)):
+        w, x, y, z = map(float, msg.quaternion)
+        if not (math.isfinite(w) and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             raise BoardDecodeError("range", "DISTANCE_SENSOR.quaternion is not finite")
         if abs(x) > _QUAT_TOLERANCE or abs(y) > _QUAT_TOLERANCE or abs(math.hypot(w, z) - 1.0) > _QUAT_TOLERANCE:
             raise BoardDecodeError("range", f"DISTANCE_SENSOR.quaternion {(w, x, y, z)} is not a unit rotation about z")
@@ -459,13 +464,13 @@ class _Endpoint:
         self._codec = new_codec(vehicle_id, own_component)
 
     def _send(self, msg: MavMessage) -> None:
-        data = bytes(msg.pack(self._codec))
+        data = self._codec.pack(msg)
         self._codec.seq = (self._codec.seq + 1) % 256
         self.transport.send(data)
         self.counters[f"tx.{msg.get_type()}"] += 1
 
-    def _messages(self) -> Iterator[MavMessage]:
-        """Every well-formed message from our peer, in order; everything else counted under ``drop.``."""
+    def _messages(self) -> Iterator[tuple[str, MavMessage]]:
+        """Every well-formed message from our peer with its type, in order; everything else counted under ``drop.``."""
         for datagram in self.transport.receive():
             for msg in self._parse(datagram):
                 kind = str(msg.get_type())
@@ -478,7 +483,7 @@ class _Endpoint:
                 elif int(msg.get_srcComponent()) != self._peer_component:
                     self.counters["drop.other_component"] += 1
                 else:
-                    yield msg
+                    yield kind, msg
 
     def _parse(self, datagram: bytes) -> list[MavMessage]:
         codec = self._codec
@@ -494,7 +499,7 @@ class _Endpoint:
         codec.buf_index = 0
         codec.expected_length = mavlink.HEADER_LEN_V1 + 2
         codec.have_prefix_error = False
-        return list(out)
+        return out
 
     def close(self) -> None:
         self.transport.close()
@@ -528,8 +533,7 @@ class MavlinkBoardWire(_Endpoint):
 
     def poll(self) -> list[SensorFrame]:
         frames: list[SensorFrame] = []
-        for msg in self._messages():
-            kind = str(msg.get_type())
+        for kind, msg in self._messages():
             now = self._clock()
             if kind == "HEARTBEAT":
                 self.last_board_heartbeat_s = now
@@ -589,8 +593,7 @@ class MavlinkBoardSide(_Endpoint):
 
     def poll(self) -> list[BoardInput]:
         inputs: list[BoardInput] = []
-        for msg in self._messages():
-            kind = str(msg.get_type())
+        for kind, msg in self._messages():
             try:
                 record = message_to_input(msg, self.scale, self._clock(), self.vehicle_id)
             except BoardDecodeError as exc:
