@@ -134,13 +134,17 @@ class PingBuffer:
         return len(self._rows)
 
     def add(self, frame: RangeFrame, estimate: Estimate) -> None:
-        """Buffer one ping with the estimate current when it arrived (no return: kept as NaN, dropped at drain)."""
-        rng = math.nan if frame.range_m is None else frame.range_m
+        """Buffer one ping with the estimate current when it arrived; a ping with no return adds no point.
+
+        In open water nearly every ping is one, and converting them all each tick was most of the map's cost.
+        """
+        if frame.range_m is None:
+            return
         self._rows.append(
             (
                 frame.t_s,
                 frame.bearing_rel_rad,
-                rng,
+                frame.range_m,
                 estimate.x_m,
                 estimate.y_m,
                 estimate.psi_rad,

@@ -324,6 +324,8 @@ class VehicleLoop:
         for frame in frames:
             self.ekf.process(frame)
             if isinstance(frame, RangeFrame):
+                if frame.range_m is None:
+                    continue  # no return: nothing to map (and most pings in open water)
                 # The map lives in this vehicle's own navigation frame: its position error moves the
                 # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
                 # points carry only the sensor's own errors (range noise, heading).
