@@ -48,6 +48,17 @@ def test_slack_keeps_clear_of_the_edge_but_takes_the_middle_of_a_narrow_gap() ->
     assert nearest_free_m(np.array([-10.0, 20.0]), np.array([6.0, 30.0]), slack_m=2.0) == 8.0
 
 
+def test_a_free_target_keeps_the_slack_from_its_stretchs_edges() -> None:
+    assert nearest_free_m(np.array([-10.0]), np.array([-1.0]), slack_m=2.0) == 1.0
+    assert nearest_free_m(np.array([-10.0, 3.0]), np.array([-1.0, 9.0]), slack_m=2.0) == 1.0  # gap -1..3: middle
+    assert nearest_free_m(np.array([-10.0]), np.array([-5.0]), slack_m=2.0) == 0.0
+
+
+def test_a_committed_target_is_held_where_the_gap_reads_closed() -> None:
+    assert nearest_free_m(np.array([-10.0]), np.array([10.0]), target_m=4.0, committed=True) == 4.0
+    assert nearest_free_m(np.array([-10.0, 8.0]), np.array([3.0, 20.0]), slack_m=2.0, target_m=7.5) == 6.0
+
+
 def test_a_need_spreads_along_the_path_at_the_slope_limit() -> None:
     sigma = np.arange(0.0, 101.0, 1.0)
     need = np.zeros_like(sigma)

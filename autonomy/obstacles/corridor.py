@@ -93,17 +93,23 @@ def blocked_intervals(
     return lo, hi
 
 
-def nearest_free_m(lo: FloatArray, hi: FloatArray, slack_m: float = 0.0) -> float:
-    """The point of the line nearest 0 outside every interval [lo_k, hi_k] (ties go to starboard).
+def nearest_free_m(
+    lo: FloatArray, hi: FloatArray, slack_m: float = 0.0, target_m: float = 0.0, committed: bool = False
+) -> float:
+    """The point of the line nearest ``target_m`` outside every interval [lo_k, hi_k] (ties go to starboard).
 
-    With ``slack_m`` the point moves that much further from the edge it
-    clears, but never past the middle of the free stretch it is in: round a
-    rock it keeps a little more than the bare minimum, and through a gap
-    narrower than twice the slack it takes the gap's middle.
+    With ``slack_m`` the point keeps that much more from the edges of the
+    free stretch it is in (whether it had to move there or was free already),
+    but never goes past the stretch's middle: round a rock it keeps a little
+    more than the bare minimum, and through a gap narrower than twice the
+    slack it takes the gap's middle.  ``committed``:
+    when ``target_m`` is blocked, it is kept all the same (a thin passage the
+    formation is already in, whose gap the map now reads closed here: going
+    round the far side would take the slots across a rock).
     """
     keep = lo < hi
     if not np.any(keep):
-        return 0.0
+        return target_m
     order = np.argsort(lo[keep])
     a, b = lo[keep][order], hi[keep][order]
     # Merge the intervals into disjoint blocks, then the free point nearest 0 is 0 or a block's edge.
@@ -114,13 +120,20 @@ def nearest_free_m(lo: FloatArray, hi: FloatArray, slack_m: float = 0.0) -> floa
         else:
             blocks.append([float(x), float(y)])
     for i, (x, y) in enumerate(blocks):
-        if x <= 0.0 <= y:
-            if abs(y) <= abs(x):
+        if x <= target_m <= y:
+            if committed:
+                return target_m
+            if abs(y - target_m) <= abs(x - target_m):
                 beyond = blocks[i + 1][0] if i + 1 < len(blocks) else math.inf
                 return min(y + slack_m, 0.5 * (y + beyond))
             before = blocks[i - 1][1] if i > 0 else -math.inf
             return max(x - slack_m, 0.5 * (before + x))
-    return 0.0
+    # The target is free: keep the slack from the edges of its free stretch too (the middle if narrower).
+    left = max((y for _, y in blocks if y < target_m), default=-math.inf)
+    right = min((x for x, _ in blocks if x > target_m), default=math.inf)
+    if right - left <= 2.0 * slack_m:
+        return 0.5 * (left + right)
+    return min(max(target_m, left + slack_m), right - slack_m)
 
 
 def spread_shift(sigma_m: FloatArray, need_m: FloatArray, max_slope: float) -> FloatArray:
@@ -147,6 +160,7 @@ def lateral_shift(
     slack_m: float = 2.0,
     step_m: float = 2.0,
     max_slope: float = 0.5,
+    gate_ne_m: tuple[float, float] | None = None,
 ) -> LateralShift | None:
     """The formation's shift profile round ``obstacles`` (module docstring); None when the path is clear.
 
@@ -154,6 +168,11 @@ def lateral_shift(
     slot's |cross offset|), ``margin_m`` a vehicle's own margin (its beam
     and tracking error; passage.py's ``vehicle_margin_m``, half of it on each
     side).  The grid covers the path extended by the ramps.
+
+    ``gate_ne_m``: the middle of a thin passage the formation is committed
+    to (mode C).  Where the obstacles reach the path near it (within their
+    reach of the gate's arc length), the shift aims at the gate instead of
+    the path and holds it even where the map reads the gap closed.
 
     Known limit: a ramp is not checked against the obstacles it crosses
     (a shift to clear one rock that ramps into the next); the vehicles'
@@ -184,8 +203,16 @@ def lateral_shift(
     if touched.size == 0:
         return None
     need = np.zeros_like(sigma)
+    gate_sigma, gate_cross = math.inf, 0.0
+    if gate_ne_m is not None:
+        g_along, g_cross, _ = path.project(np.array([gate_ne_m], dtype=np.float64))
+        gate_sigma, gate_cross = float(g_along[0]), float(g_cross[0])
     for i in touched:
-        need[i] = nearest_free_m(lo[i], hi[i], slack_m)
+        at_gate = abs(sigma[i] - gate_sigma) < reach
+        if at_gate:
+            need[i] = nearest_free_m(lo[i], hi[i], slack_m, target_m=gate_cross, committed=True)
+        else:
+            need[i] = nearest_free_m(lo[i], hi[i], slack_m)
     if not np.any(need):
         return None
     return LateralShift(sigma, spread_shift(sigma, need, max_slope))

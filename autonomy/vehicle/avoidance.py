@@ -82,7 +82,7 @@ class Avoidance:
         self._field_key: tuple[tuple[float, float, float], ...] = ()
         self._field_t = -math.inf
         self._shift: LateralShift | None = None
-        self._shift_key: tuple[int, float] | None = None
+        self._shift_key: tuple[int, float, tuple[float, float] | None] | None = None
 
     # ------------------------------------------------------------ inputs
 
@@ -194,11 +194,17 @@ class Avoidance:
     # ------------------------------------------------------------ the formation's way round
 
     def shift(self, path: Path, half_width_m: float) -> LateralShift | None:
-        """The formation's lateral shift round the map's obstacles for a pattern of this half width (cached)."""
-        key = (self.map.version, round(2.0 * half_width_m) / 2.0)
+        """The formation's lateral shift round the map's obstacles for a pattern of this half width (cached).
+
+        While a thin passage is being passed (C) the shift holds its gate, as the decision took it.
+        """
+        gate = None if self._thin is None else self._thin.geometry.gate_mid_ne_m
+        key = (self.map.version, round(2.0 * half_width_m) / 2.0, gate)
         if key != self._shift_key:
             self._shift_key = key
-            self._shift = lateral_shift(path, self.obstacles, key[1], margin_m=self.config.vehicle_margin_m)
+            self._shift = lateral_shift(
+                path, self.obstacles, key[1], margin_m=self.config.vehicle_margin_m, gate_ne_m=gate
+            )
         return self._shift
 
     # ------------------------------------------------------------ the detour
