@@ -391,8 +391,8 @@ class VehicleLoop:
         water.  A range to where the neighbour says it was ties the two
         estimates together: it is their relative position that the formation,
         and the separation between vehicles, depend on.  The NAV's position is
-        the sender's at its ``t_s``, the frame's start; this vehicle's is taken
-        now, a tick after the arrival at most (0.15 m at 1.5 m/s).
+        the sender's at its ``t_s``, the frame's start (the NAV is built as the
+        sender's slot opens).
         """
         std = self.setup.ranging_std_m
         if std is None or travel_time_s is None or self._depth is not DepthState.SUBMERGED:
