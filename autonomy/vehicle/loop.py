@@ -48,6 +48,8 @@ from autonomy.formation import (
     Pattern,
     ProgressReport,
     ProgressState,
+    SlotReference,
+    dead_reckon_ne_m,
     predict_neighbours,
     slot_leg_index,
     slot_leg_reference,
@@ -354,14 +356,13 @@ class VehicleLoop:
         for rx in self.modem.poll(t_s):
             src, msg = rx.source_id, rx.message
             if isinstance(msg, NavMessage):
-                self._range_to(t_s, msg, rx.travel_time_s)
+                report = NeighbourReport(src, msg.t_s, (msg.x_m, msg.y_m), msg.heading_rad, msg.speed_mps)
+                self._range_to(t_s, report, rx.travel_time_s)
                 seq = unwrap_seq(msg.mode_seq, self.mission.coordinator.highest_seq)
                 eligible = not msg.health & (NavHealth.ACTUATOR_FAULT | NavHealth.SENSOR_FAULT)
                 self.mission = on_heard(self.mission, src, t_s, seq, eligible)
                 self._progress_reports[src] = ProgressReport(src, msg.t_s, msg.progress_m, msg.speed_mps)
-                self._neighbour_reports[src] = NeighbourReport(
-                    src, msg.t_s, (msg.x_m, msg.y_m), msg.heading_rad, msg.speed_mps
-                )
+                self._neighbour_reports[src] = report
             elif isinstance(msg, ModeMessage):
                 self.mission = on_heard(self.mission, src, t_s)
                 decision = decision_from_message(self.mission.coordinator, msg, src, t_s)
@@ -382,7 +383,7 @@ class VehicleLoop:
     def _live_ids(self, t_s: float) -> frozenset[int]:
         return live_ids(self.mission.coordinator, t_s)  # this vehicle and every neighbour heard lately
 
-    def _range_to(self, t_s: float, nav: NavMessage, travel_time_s: float | None) -> None:
+    def _range_to(self, t_s: float, neighbour: NeighbourReport, travel_time_s: float | None) -> None:
         """Fuse the range to a neighbour that its frame's travel time gives, against where its NAV puts it.
 
         Cooperative navigation (one-way travel time): each vehicle dead-reckons
@@ -401,10 +402,8 @@ class VehicleLoop:
         # vehicle at the first bit's arrival; the frame is taken a whole air time later (1.6-2.7 s at
         # 80 bps).  Both have moved on since, by much the same in formation: the neighbour is
         # dead-reckoned to now, so their relative position, which the range measures, is kept.
-        dt = max(0.0, t_s - nav.t_s)
-        c, s = math.cos(nav.heading_rad), math.sin(nav.heading_rad)
-        at = (nav.x_m + nav.speed_mps * dt * c, nav.y_m + nav.speed_mps * dt * s)
-        self.ekf.update_range(t_s, at, travel_time_s * self.setup.sound_speed_mps, std)
+        at = dead_reckon_ne_m(neighbour, max(t_s, neighbour.t_s))[0]
+        self.ekf.update_range(t_s, (float(at[0]), float(at[1])), travel_time_s * self.setup.sound_speed_mps, std)
 
     def _context(self) -> MissionContext:
         live = self._live_ids(self._t)
@@ -540,22 +539,12 @@ class VehicleLoop:
         """
         if self._slot_error_m(t_s, est) >= self.setup.ready_tolerance_m:
             return False
-        shift = self._shift(t_s)
         for report in self._neighbour_reports.values():
             if report.vehicle_id not in self.setup.fleet_ids or t_s - report.t_s > self.setup.coordination.max_age_s:
                 continue
-            dt = t_s - report.t_s
-            x = report.position_ne_m[0] + report.speed_mps * dt * math.cos(report.heading_rad)
-            y = report.position_ne_m[1] + report.speed_mps * dt * math.sin(report.heading_rad)
-            slot = slot_reference(
-                self.path,
-                self.formation,
-                report.vehicle_id,
-                self.progress,
-                t_s,
-                shift=None if shift is None else shift.at,
-            )
-            if math.hypot(x - slot.point_ne_m[0], y - slot.point_ne_m[1]) >= 2.0 * self.setup.ready_tolerance_m:
+            x, y = dead_reckon_ne_m(report, t_s)[0]
+            slot = self._slot(report.vehicle_id, t_s).point_ne_m
+            if math.hypot(x - slot[0], y - slot[1]) >= 2.0 * self.setup.ready_tolerance_m:
                 return False
         return True
 
@@ -567,11 +556,15 @@ class VehicleLoop:
         """In the LOITER that assembles the formation at the start (not an operator's hold or a wait)."""
         return self.mode is MissionMode.LOITER and assembling(self.mission.automaton, self._context())
 
-    def _slot_error_m(self, t_s: float, est: Estimate) -> float:
+    def _slot(self, vehicle_id: int, t_s: float) -> SlotReference:
+        """A vehicle's slot now, shifted round the mapped obstacles in the modes that follow the path."""
         shift = self._shift(t_s) if self.mode in _PATH_MODES else None
-        ref = slot_reference(
-            self.path, self.formation, self.id, self.progress, t_s, shift=None if shift is None else shift.at
+        return slot_reference(
+            self.path, self.formation, vehicle_id, self.progress, t_s, shift=None if shift is None else shift.at
         )
+
+    def _slot_error_m(self, t_s: float, est: Estimate) -> float:
+        ref = self._slot(self.id, t_s)
         return math.hypot(est.x_m - ref.point_ne_m[0], est.y_m - ref.point_ne_m[1])
 
     def _steer(self, t_s: float, est: Estimate) -> tuple[tuple[float, float], ControlDecision | None]:
@@ -609,10 +602,7 @@ class VehicleLoop:
         )
         if nominal == 0.0:
             self.progress = ProgressState(t_s, self.progress.sigma_m, 0.0)
-        shift = self._shift(t_s) if mode in _PATH_MODES else None
-        slot = slot_reference(
-            self.path, self.formation, self.id, self.progress, t_s, shift=None if shift is None else shift.at
-        )
+        slot = self._slot(self.id, t_s)
         stopped = mode in _STOPPED_MODES or mode is MissionMode.D or self._depth is not DepthState.SUBMERGED
         if stopped and not flying_up:
             # Stopped at the surface the fins are neutral; coasting up (D) the rudder holds the path's heading.
