@@ -140,6 +140,26 @@ def test_fleet_events_on_a_follower_are_left_to_the_coordinator() -> None:
     assert out.mission == before and out.actions == () and out.broadcast is None
 
 
+def test_a_follower_acts_on_its_own_passage_decision_without_broadcasting_it() -> None:
+    fleet = started()
+    fleet.fleet_event(E.OBSTACLE_IN_RANGE)
+    assert fleet.modes()[2] is MissionMode.B
+    out = on_event(fleet.vehicles[2], E.PASSAGE_THIN, fleet.ctx(2), fleet.t_s)
+    assert out.mission.automaton.mode is MissionMode.C
+    assert any(a.kind is ActionKind.SET_PATTERN for a in out.actions)
+    assert out.broadcast is None
+
+
+def test_the_coordinators_passage_decision_confirms_the_anticipated_one_without_actions() -> None:
+    fleet = started()
+    fleet.fleet_event(E.OBSTACLE_IN_RANGE)
+    follower = on_event(fleet.vehicles[2], E.PASSAGE_THIN, fleet.ctx(2), fleet.t_s).mission
+    coordinator = on_event(fleet.vehicles[1], E.PASSAGE_THIN, fleet.ctx(1), fleet.t_s)
+    assert coordinator.broadcast is not None
+    confirmed = on_decision(follower, coordinator.broadcast, fleet.ctx(2), fleet.t_s)
+    assert confirmed.mission.automaton == follower.automaton and confirmed.actions == ()
+
+
 def test_a_follower_that_starts_late_adopts_the_newest_decision() -> None:
     fleet = Fleet()
     fleet.advance(1.0)

@@ -118,3 +118,25 @@ def test_the_shift_moves_every_slot_across_and_tilts_the_leg_while_it_ramps() ->
     heading = math.atan2(leg.end_ne_m[1] - leg.start_ne_m[1], leg.end_ne_m[0] - leg.start_ne_m[0])
     assert heading == pytest.approx(math.atan2(0.5, 1.0), abs=0.02)
     assert leg.start_ne_m == ramp.point_ne_m and leg.along_m == 0.0
+
+
+O2, O3 = CircleObstacle((300.0, 38.0), 26.0, 4.0), CircleObstacle((320.0, -22.0), 25.0, 4.0)
+GATE = (310.0, 7.5)
+
+
+def test_a_committed_gate_is_held_to_the_exit_of_its_sides() -> None:
+    """Triangle half width 6: the gap reads closed for it; committed, all the stretch O2 and O3 reach holds the gate."""
+    shift = lateral_shift(LINE, [O2, O3], 6.0, margin_m=2.0, gate_ne_m=GATE)
+    assert shift is not None
+    # O3 reaches the path until 320 + 25 + 4 + 6 + 1 = 356 m: past the gate's arc length + its reach.
+    for sigma in (300.0, 310.0, 330.0, 345.0, 352.0):
+        assert shift.at(sigma) == pytest.approx(7.5, abs=0.6), sigma
+
+
+def test_a_passed_gate_is_held_for_the_restored_pattern() -> None:
+    """Without it the restored triangle reads the gap closed behind the formation and goes round the far side."""
+    free = lateral_shift(LINE, [O2, O3], 6.0, margin_m=2.0)
+    held = lateral_shift(LINE, [O2, O3], 6.0, margin_m=2.0, passed_gates_ne_m=[GATE])
+    assert free is not None and held is not None
+    assert abs(free.at(350.0)) > 30.0
+    assert held.at(350.0) == pytest.approx(7.5, abs=0.6)

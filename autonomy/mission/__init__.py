@@ -9,6 +9,7 @@ vehicle loop calls them each tick and on each event (docs/automaton.md).
 """
 
 from autonomy.mission.automaton import (
+    ANTICIPATED_EVENTS,
     ENTRY_ACTIONS,
     FLEET_EVENTS,
     IGNORED,
@@ -49,6 +50,7 @@ from autonomy.mission.coordinator import (
 )
 
 __all__ = [
+    "ANTICIPATED_EVENTS",
     "ENTRY_ACTIONS",
     "FLEET_EVENTS",
     "IGNORED",

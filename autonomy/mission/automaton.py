@@ -46,6 +46,7 @@ from bridge.errors import InputError
 from bridge.records import MissionMode
 
 __all__ = [
+    "ANTICIPATED_EVENTS",
     "ENTRY_ACTIONS",
     "FLEET_EVENTS",
     "IGNORED",
@@ -141,6 +142,20 @@ A follower that perceives one (it sees the obstacle first) tells the
 coordinator through its OBSTACLE or SURFACE frames and waits for the
 decision.  The rest (faults, the vehicle's own depth, its operator) are
 acted on at once by the vehicle concerned.
+"""
+
+ANTICIPATED_EVENTS: frozenset[MissionEvent] = frozenset(
+    {MissionEvent.PASSAGE_WIDE, MissionEvent.PASSAGE_THIN, MissionEvent.PASSAGE_BLOCKED}
+)
+"""Fleet events every vehicle raises from the same data at the same time, and acts on without waiting.
+
+The passage decision: the fleet entered B together (the coordinator holds
+its own entry until its MODE frame is out), characterises for the same
+time, and decides on a map whose circles are shared; each vehicle takes
+its own decision at once, and the coordinator's, when it arrives up to a
+TDMA cycle later, confirms it (or overrides it, should the maps have
+differed).  Waiting for it cost the re-forming before a thin passage
+17 s, 25 m, of the 60 m the range finder sees ahead.
 """
 
 

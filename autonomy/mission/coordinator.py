@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass, replace
 
 from autonomy.mission.automaton import (
+    ANTICIPATED_EVENTS,
     FLEET_EVENTS,
     INITIAL_STATE,
     Action,
@@ -365,12 +366,16 @@ def on_event(vm: VehicleMission, event: MissionEvent, ctx: MissionContext, t_s: 
     """Apply an event the loop raised; the coordinator broadcasts what changed.
 
     A fleet event on a vehicle that is not the coordinator is left to the
-    coordinator (no change).  After START a follower at once adopts the
+    coordinator (no change), except the passage decisions every vehicle
+    anticipates (:data:`ANTICIPATED_EVENTS`: acted on, not broadcast).  After START a follower at once adopts the
     newest decision it heard while it waited in IDLE.
     """
     _check_time("on_event: t_s", t_s)
     if event in FLEET_EVENTS and not (vm.self_eligible and is_coordinator(vm.coordinator, t_s)):
-        return Outcome(vm)
+        if event not in ANTICIPATED_EVENTS:
+            return Outcome(vm)
+        automaton, actions = step(vm.automaton, event, ctx)
+        return Outcome(replace(vm, automaton=automaton), actions)
     automaton, actions = step(vm.automaton, event, ctx)
     vm = replace(vm, automaton=automaton)
     latest = vm.coordinator.latest

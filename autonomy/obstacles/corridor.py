@@ -151,6 +151,27 @@ def spread_shift(sigma_m: FloatArray, need_m: FloatArray, max_slope: float) -> F
     return out
 
 
+def _passage_span_m(
+    obstacles: Sequence[CircleObstacle],
+    along_m: FloatArray,
+    gate_ne_m: tuple[float, float],
+    gate_sigma_m: float,
+    reach_m: float,
+) -> tuple[float, float]:
+    """The stretch of path arc length over which the formation is in the passage whose gate is given.
+
+    From where the first of its sides (the obstacles whose keep-clear edge comes within ``reach_m``
+    of the gate) reaches the path to where the last one leaves it: the gate's own arc length
+    +- ``reach_m`` alone stopped short of the exit, where the line across, read blocked, sent the
+    slots round the far side of the rock just passed (42 m across, on paper-fig6).
+    """
+    lo, hi = gate_sigma_m - reach_m, gate_sigma_m + reach_m
+    for o, a in zip(obstacles, along_m, strict=True):
+        if math.dist(o.center_ne_m, gate_ne_m) - o.radius_m - o.safety_m < reach_m:
+            lo, hi = min(lo, float(a) - reach_m), max(hi, float(a) + reach_m)
+    return lo, hi
+
+
 def lateral_shift(
     path: Path,
     obstacles: Sequence[CircleObstacle],
@@ -161,6 +182,7 @@ def lateral_shift(
     step_m: float = 2.0,
     max_slope: float = 0.5,
     gate_ne_m: tuple[float, float] | None = None,
+    passed_gates_ne_m: Sequence[tuple[float, float]] = (),
 ) -> LateralShift | None:
     """The formation's shift profile round ``obstacles`` (module docstring); None when the path is clear.
 
@@ -170,9 +192,12 @@ def lateral_shift(
     side).  The grid covers the path extended by the ramps.
 
     ``gate_ne_m``: the middle of a thin passage the formation is committed
-    to (mode C).  Where the obstacles reach the path near it (within their
-    reach of the gate's arc length), the shift aims at the gate instead of
-    the path and holds it even where the map reads the gap closed.
+    to (mode C).  Over the stretch of path its sides reach (:func:`_passage_span_m`),
+    the shift aims at the gate instead of the path and holds it even where the map
+    reads the gap closed.  ``passed_gates_ne_m``: gates of thin passages already
+    flown, held the same way: once past, the restored (wider) pattern would
+    otherwise read the gap closed behind the formation, and its ramp out of
+    the far side of a rock reached forward onto the slots still leaving it.
 
     Known limit: a ramp is not checked against the obstacles it crosses
     (a shift to clear one rock that ramps into the next); the vehicles'
@@ -203,14 +228,16 @@ def lateral_shift(
     if touched.size == 0:
         return None
     need = np.zeros_like(sigma)
-    gate_sigma, gate_cross = math.inf, 0.0
-    if gate_ne_m is not None:
-        g_along, g_cross, _ = path.project(np.array([gate_ne_m], dtype=np.float64))
-        gate_sigma, gate_cross = float(g_along[0]), float(g_cross[0])
+    gates = [*passed_gates_ne_m, *(() if gate_ne_m is None else (gate_ne_m,))]
+    spans: list[tuple[float, float, float]] = []  # (from sigma, to sigma, gate cross)
+    if gates:
+        g_along, g_cross, _ = path.project(np.array(gates, dtype=np.float64))
+        for g, a, c in zip(gates, g_along, g_cross, strict=True):
+            spans.append((*_passage_span_m(obstacles, along, g, float(a), reach), float(c)))
     for i in touched:
-        at_gate = abs(sigma[i] - gate_sigma) < reach
-        if at_gate:
-            need[i] = nearest_free_m(lo[i], hi[i], slack_m, target_m=gate_cross, committed=True)
+        target = next((c for s0, s1, c in spans if s0 <= sigma[i] <= s1), None)
+        if target is not None:
+            need[i] = nearest_free_m(lo[i], hi[i], slack_m, target_m=target, committed=True)
         else:
             need[i] = nearest_free_m(lo[i], hi[i], slack_m)
     if not np.any(need):

@@ -78,11 +78,14 @@ class Avoidance:
         self._shared: dict[int, ObstacleSighting] = {}  # own obstacle id (mod 64) -> what was last sent
         self._characterising_since: float | None = None
         self._thin: Passage | None = None
+        self._passed: list[tuple[float, float]] = []  # gates of thin passages flown, held by the shift
+        self._probe: Passage | None = None  # in B: the thin passage the map so far shows ahead
+        self._probe_version = -1
         self._field: TravelTimeField | None = None
         self._field_key: tuple[tuple[float, float, float], ...] = ()
         self._field_t = -math.inf
         self._shift: LateralShift | None = None
-        self._shift_key: tuple[int, float, tuple[float, float] | None] | None = None
+        self._shift_key: tuple[int, float, tuple[float, float] | None, int] | None = None
 
     # ------------------------------------------------------------ inputs
 
@@ -141,6 +144,7 @@ class Avoidance:
         cfg = self.config
         if mode is not MissionMode.B:
             self._characterising_since = None
+            self._probe, self._probe_version = None, -1
         if mode is MissionMode.A and self._undecided_ahead(point_ne_m, heading_rad, half_width_m):
             return [MissionEvent.OBSTACLE_IN_RANGE]
         if mode is MissionMode.B:
@@ -148,10 +152,14 @@ class Avoidance:
                 self._characterising_since = t_s
             if t_s - self._characterising_since >= cfg.characterise_s:
                 return [self._decide(point_ne_m, heading_rad, mission_width_m)]
+            if self.map.version != self._probe_version:
+                self._probe_version = self.map.version
+                self._probe = self._thin_ahead(self._passages(point_ne_m, heading_rad, mission_width_m))
         if mode is MissionMode.C and self._thin is not None:
             gate = self._thin.geometry.gate_mid_ne_m
             past = (point_ne_m[0] - gate[0]) * math.cos(heading_rad) + (point_ne_m[1] - gate[1]) * math.sin(heading_rad)
             if past >= length_m + cfg.clear_margin_m:
+                self._passed.append(gate)
                 self._thin = None
                 return [MissionEvent.PASSAGE_CLEARED]
         return []
@@ -170,11 +178,13 @@ class Avoidance:
                 return True
         return False
 
-    def _decide(self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float) -> MissionEvent:
+    def _passages(
+        self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float
+    ) -> tuple[Passage, ...]:
         cfg = self.config
         ahead = cfg.range_m * 2.0
         end = (point_ne_m[0] + ahead * math.cos(heading_rad), point_ne_m[1] + ahead * math.sin(heading_rad))
-        passages = passages_along(
+        return passages_along(
             point_ne_m,
             end,
             self.obstacles,
@@ -182,10 +192,17 @@ class Avoidance:
             vehicle_margin_m=cfg.vehicle_margin_m,
             reach_m=cfg.lateral_reach_m,
         )
+
+    @staticmethod
+    def _thin_ahead(passages: tuple[Passage, ...]) -> Passage | None:
+        return next((p for p in passages if p.width is PassageWidth.THIN), None)
+
+    def _decide(self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float) -> MissionEvent:
+        passages = self._passages(point_ne_m, heading_rad, mission_width_m)
         self._decided.update(r.obstacle_id for r in self.map.records())
-        thin = [p for p in passages if p.width is PassageWidth.THIN]
-        if thin:
-            self._thin = thin[0]
+        thin = self._thin_ahead(passages)
+        if thin is not None:
+            self._thin = thin
             return MissionEvent.PASSAGE_THIN
         if passages and all(p.width is PassageWidth.BLOCKED for p in passages):
             return MissionEvent.PASSAGE_BLOCKED
@@ -197,21 +214,51 @@ class Avoidance:
         """The formation's lateral shift round the map's obstacles for a pattern of this half width (cached).
 
         While a thin passage is being passed (C) the shift holds its gate, as the decision took it.
+        While one is being characterised (B), the shift aims at the thin passage the map shows so far:
+        sized for the transversal line on a map still growing, the nearest free line jumped from the
+        gap to round the far side of O3 and back (50 m across, on paper-fig6), and the vehicles
+        following it crossed one another's tracks just before the decision took them through the gap.
         """
-        gate = None if self._thin is None else self._thin.geometry.gate_mid_ne_m
-        key = (self.map.version, round(2.0 * half_width_m) / 2.0, gate)
+        passage = self._thin if self._thin is not None else self._probe
+        gate = None if passage is None else passage.geometry.gate_mid_ne_m
+        key = (self.map.version, round(2.0 * half_width_m) / 2.0, gate, len(self._passed))
         if key != self._shift_key:
             self._shift_key = key
             self._shift = lateral_shift(
-                path, self.obstacles, key[1], margin_m=self.config.vehicle_margin_m, gate_ne_m=gate
+                path,
+                self.obstacles,
+                key[1],
+                margin_m=self.config.vehicle_margin_m,
+                gate_ne_m=gate,
+                passed_gates_ne_m=self._passed,
             )
         return self._shift
+
+    def _passage_sides(self) -> set[int]:
+        """Indices into :attr:`obstacles` of the sides of the thin passage being flown (C), if any."""
+        if self._thin is None:
+            return set()
+        gate = self._thin.geometry.gate_mid_ne_m
+        width = self._thin.geometry.criterion_m + 2.0 * self.config.safety_m
+        return {
+            i
+            for i, o in enumerate(self.obstacles)
+            if math.dist(o.center_ne_m, gate) - o.radius_m < width + self.config.vehicle_margin_m
+        }
 
     # ------------------------------------------------------------ the detour
 
     def field(self, estimate: Estimate, leg: LegReference, t_s: float) -> TravelTimeField | None:
-        """The detour field while an obstacle blocks this vehicle's leg ahead; None while the leg is clear."""
-        blockers = blocking_obstacles(estimate, leg, self.obstacles, self.config.lookahead_m)
+        """The detour field while an obstacle blocks this vehicle's leg ahead; None while the leg is clear.
+
+        Not round the sides of a thin passage the fleet is flying (C): the slots go through its gate,
+        and the field, on a 1 m grid with d_s round each rock, read a 3 m gap closed and took the
+        last vehicle of the line round the far side of O3 (0.2 m from it, on paper-fig6).  The
+        controller's own obstacle constraints keep it off the sides.
+        """
+        sides = self._passage_sides()
+        candidates = tuple(o for i, o in enumerate(self.obstacles) if i not in sides)
+        blockers = blocking_obstacles(estimate, leg, candidates, self.config.lookahead_m)
         if not blockers:
             return None
         key = tuple(sorted((round(o.center_ne_m[0]), round(o.center_ne_m[1]), round(o.radius_m)) for o in blockers))

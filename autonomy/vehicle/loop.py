@@ -65,6 +65,7 @@ from autonomy.formation.reference import (
 )
 from autonomy.lookup.tables import LookupTables
 from autonomy.mission import (
+    ANTICIPATED_EVENTS,
     Action,
     ActionKind,
     CoordinatorConfig,
@@ -126,6 +127,10 @@ END_DECELERATION_MPS2 = 0.03
 """Its deceleration there: from 1.5 m/s over the last 37 m, so the vehicles are slow when their slots stop."""
 LOITER_RADIUS_M = 10.0
 LOITER_SPEED_MPS = 1.0
+_FLEET_ACTIONS = frozenset(
+    {ActionKind.SET_PATTERN, ActionKind.RESTORE_PATTERN, ActionKind.LOITER_HERE, ActionKind.RESUME_PATH}
+)
+"""What the whole formation must do at once: a coordinator holds these back until the fleet hears its decision."""
 
 
 def _extent_m(pattern: Pattern, n: int, spacing_m: float) -> tuple[float, float]:
@@ -256,6 +261,10 @@ class VehicleLoop:
         self._progress_reports: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
         self._command = ActuatorCommand(0.0, 0.0, 0.0)
+        # A coordinator's own share of its decision, held until the MODE frame has reached the fleet.
+        self._held: list[Action] = []
+        self._held_due: float | None = None
+        self._held_deadline = math.inf
         self.mode_changes: list[tuple[float, MissionMode, FormationPattern]] = []
         self._logged_map_version = 0
         self._health = Health.OK
@@ -295,11 +304,14 @@ class VehicleLoop:
         for event in self._events(t_s, est):
             self._raise(event, t_s)
         self._apply(on_tick(self.mission, t_s), t_s)
+        self._act_held(t_s)
         slot, decision = self._steer(t_s, est)
         self._tell_fleet(t_s, est)
         frame = self.modem.tick(t_s)
         if frame is not None:
             self._on_air_until = t_s + air_time_s(len(frame), self.setup.acoustic_bitrate_bps)
+            if self._held and self._held_due is None and not self._telling_fleet():
+                self._held_due = self._on_air_until
         if self._surface_pending and t_s >= self._on_air_until and not self._telling_fleet():
             self._surface_pending = False
             self.board.send(DepthRequest(t_s, surface=True))
@@ -431,17 +443,20 @@ class VehicleLoop:
         sigma = self.progress.sigma_m
         now = self._extents[self.formation.pattern]
         mission = self._extents[self.setup.pattern]
-        events.extend(
-            self.avoid.events(
-                mode,
-                t_s,
-                path_point_ne_m(self.path, sigma),
-                path_heading_rad(self.path, sigma),
-                now[1],
-                2.0 * mission[1],
-                now[0],
+        # A coordinator holding its share of a decision is not yet in the new mode as the fleet sees it:
+        # B's characterisation, whose end every vehicle anticipates, starts with theirs.
+        if not self._held:
+            events.extend(
+                self.avoid.events(
+                    mode,
+                    t_s,
+                    path_point_ne_m(self.path, sigma),
+                    path_heading_rad(self.path, sigma),
+                    now[1],
+                    2.0 * mission[1],
+                    now[0],
+                )
             )
-        )
         if mode is MissionMode.A and self.progress.sigma_m >= self.path.length_m - 1e-6:
             events.append(MissionEvent.PATH_END)
         transmitted = self._surface_at is not None and t_s - self._surface_at >= self.setup.transmit_s
@@ -456,15 +471,31 @@ class VehicleLoop:
         return events
 
     def _raise(self, event: MissionEvent, t_s: float) -> None:
-        self._apply(on_event(self.mission, event, self._context(), t_s), t_s)
+        # The fleet takes a passage decision together, each vehicle its own (ANTICIPATED_EVENTS):
+        # nothing to hold back for.
+        out = on_event(self.mission, event, self._context(), t_s)
+        self._apply(out, t_s, hold=event not in ANTICIPATED_EVENTS)
 
-    def _apply(self, out: Outcome, t_s: float) -> None:
+    def _apply(self, out: Outcome, t_s: float, hold: bool = True) -> None:
         before = (self.mode, self.mission.automaton.pattern)
         self.mission = out.mission
+        hold = (
+            hold
+            and out.broadcast is not None
+            and out.broadcast.mode is not MissionMode.ABORT
+            and self._has_listeners(t_s)
+        )
         for action in out.actions:
-            self._act(action, t_s)
+            if hold and action.kind in _FLEET_ACTIONS:
+                self._held.append(action)
+            else:
+                self._act(action, t_s)
         if out.broadcast is not None:
             self.modem.send(decision_to_message(out.broadcast))
+            if hold and self._held:
+                self._held_due = None  # dated when the frame that carries it goes out
+                schedule = self.modem.schedule
+                self._held_deadline = schedule.cycle_s + schedule.slot_s + t_s
         after = (self.mode, self.mission.automaton.pattern)
         # A scheduled surfacing is done with once the fleet has taken it up (on every vehicle, leader or not).
         if (
@@ -481,6 +512,32 @@ class VehicleLoop:
             self.mode_changes.append((t_s, *after))
             if self.log is not None:
                 self.log.log_mode(t_s, after[0], after[1].name.lower(), self.mission.coordinator.highest_seq)
+
+    def _has_listeners(self, t_s: float) -> bool:
+        return bool(self._live_ids(t_s) - {self.id})
+
+    def _act_held(self, t_s: float) -> None:
+        """Carry out the coordinator's held share of its decision once the fleet has heard it.
+
+        Followers act on a decision as its MODE frame arrives, up to a TDMA
+        cycle plus an air time after the coordinator took it (14 + 3 s on
+        paper-fig6).  A coordinator acting at once would start the pattern's
+        blend that much ahead of the others: the reassignment keeps vehicles
+        apart only when they all blend on the same clock, and on paper-fig6
+        the lead vehicle re-formed for the thin passage 16 s ahead of its
+        neighbours and met them (0.1 and 0.7 m).  So the coordinator's
+        pattern change, and its virtual point's stop or start, wait for the
+        end of the frame that carries the decision (or a cycle and a slot,
+        should that frame be lost from the queue).
+        """
+        if not self._held:
+            return
+        due = self._held_deadline if self._held_due is None else min(self._held_due, self._held_deadline)
+        if t_s < due:
+            return
+        held, self._held = self._held, []
+        for action in held:
+            self._act(action, t_s)
 
     def _act(self, action: Action, t_s: float) -> None:
         kind = action.kind

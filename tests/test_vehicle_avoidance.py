@@ -1,0 +1,57 @@
+"""The vehicle loop's obstacle side round a thin passage (autonomy/vehicle/avoidance.py), on paper-fig6's O2 and O3."""
+
+from __future__ import annotations
+
+from autonomy.control.path import Path
+from autonomy.control.types import LegReference
+from autonomy.records import Estimate
+from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
+from bridge.acoustic.messages import ObstacleMessage
+from bridge.records import MissionMode
+
+PATH = Path(((0.0, 0.0), (700.0, 0.0)), 20.0)
+TRANSVERSAL_HALF_WIDTH_M = 12.0
+TRIANGLE_WIDTH_M = 12.0
+
+
+def heard_o2_o3() -> Avoidance:
+    """A follower that knows O2 and O3 from a neighbour's OBSTACLE frames (keep-clear radii a little over the truth)."""
+    avoid = Avoidance(1, AvoidanceConfig(safety_m=4.0))
+    avoid.heard(ObstacleMessage(300.0, 38.0, 25.5, 0.9, obstacle_id=1), 2, 100.0)
+    avoid.heard(ObstacleMessage(320.0, -22.0, 24.5, 0.9, obstacle_id=2), 2, 100.0)
+    avoid.tick(100.0)
+    return avoid
+
+
+def characterise(avoid: Avoidance, until_s: float) -> list[object]:
+    events: list[object] = []
+    t = 102.0
+    while t <= until_s:
+        events += avoid.events(MissionMode.B, t, (230.0 + 1.5 * (t - 102.0), 0.0), 0.0, 12.0, TRIANGLE_WIDTH_M, 0.0)
+        t += 1.0
+    return events
+
+
+def test_in_b_the_transversal_line_aims_at_the_thin_passage_not_round_the_far_side() -> None:
+    avoid = heard_o2_o3()
+    assert characterise(avoid, 110.0) == []
+    shift = avoid.shift(PATH, TRANSVERSAL_HALF_WIDTH_M)
+    assert shift is not None
+    # The gap's middle is 7.5 m to starboard; the line's nearest free place for its 24 m is round O3, 60 m to port.
+    assert abs(shift.at(310.0) - 7.5) < 0.5
+
+
+def test_outside_b_the_shift_is_sized_for_the_pattern_flown() -> None:
+    avoid = heard_o2_o3()
+    shift = avoid.shift(PATH, TRANSVERSAL_HALF_WIDTH_M)
+    assert shift is not None
+    assert abs(shift.at(310.0)) > 30.0
+
+
+def test_in_c_the_detour_field_leaves_out_the_passages_sides() -> None:
+    avoid = heard_o2_o3()
+    assert "PASSAGE_THIN" in [getattr(e, "name", "") for e in characterise(avoid, 125.0)]
+    # In the gap's mouth, a leg along the gate's line that grazes O3's keep-clear circle.
+    estimate = Estimate(t_s=125.0, x_m=290.0, y_m=5.0, psi_rad=0.0, u_mps=1.5, v_mps=0.0, r_radps=0.0)
+    leg = LegReference(start_ne_m=(290.0, 5.0), end_ne_m=(400.0, 5.0), along_m=0.0, t_s=125.0, speed_mps=1.5)
+    assert avoid.field(estimate, leg, 125.0) is None
