@@ -301,6 +301,17 @@ def _summary(
         "formation_error_rms_m": rms_or_none(formation_err),
         "ekf_position_rms_m": rms_or_none(ekf_err),
         "mode_trace": trace,
+        "failsafe_actions": [
+            {
+                "t_s": a.t_s,
+                "vehicle": a.vehicle_id,
+                "failsafe": a.failsafe.value,
+                "response": a.response.value,
+                "detail": a.detail,
+            }
+            for v in vehicles
+            for a in v.loop.failsafe_actions
+        ],
         "final_modes": {str(v.vid): v.loop.mode.name for v in vehicles},
         "mpc_step_ms": {
             "p50": percentile_or_none(steps_ms, 50),

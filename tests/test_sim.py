@@ -47,9 +47,10 @@ def test_the_summary_has_the_schema_fields(run: Path) -> None:
     fields = {
         "scenario", "seed", "sim_time_s", "wall_time_s", "reached_goal", "collisions", "min_clearance_m",
         "min_separation_m", "cross_track_rms_m", "formation_error_rms_m", "ekf_position_rms_m", "mode_trace",
-        "mpc_step_ms", "acoustic", "expect_ok",
+        "mpc_step_ms", "acoustic", "expect_ok", "failsafe_actions",
     }  # fmt: skip
     assert fields <= summary.keys()
+    assert summary["failsafe_actions"] == []  # a healthy mission trips nothing
     assert summary["acoustic"]["frames_delivered"] > 0  # the neighbours were heard, not read from the truth
     assert summary["min_separation_m"] > 3.0
 

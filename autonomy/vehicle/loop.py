@@ -38,9 +38,9 @@ from autonomy.control import ControlContext, Controller, make_controller
 from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.control.path import Path, corner_radius_m
-from autonomy.control.types import ControlDecision, LegReference
+from autonomy.control.types import ControlDecision, ControlStatus, LegReference
 from autonomy.estimation.ekf import EkfConfig, Health, NavigationEkf
-from autonomy.flightlog.topics import VehicleLog
+from autonomy.flightlog.topics import LogLevel, VehicleLog
 from autonomy.formation import (
     CoordinationConfig,
     FormationState,
@@ -87,6 +87,13 @@ from autonomy.mission.automaton import assembling
 from autonomy.obstacles.corridor import LateralShift
 from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
+from autonomy.vehicle.failsafe import (
+    FailsafeAction,
+    FailsafeLimits,
+    FailsafeMonitor,
+    FailsafeResponse,
+    TickObservation,
+)
 from bridge.acoustic.mac import SOUND_SPEED_MPS, air_time_s
 from bridge.acoustic.messages import (
     FormationPattern,
@@ -101,6 +108,7 @@ from bridge.acoustic.modem import AcousticModem
 from bridge.board import BoardWire
 from bridge.records import (
     ActuatorCommand,
+    ActuatorFrame,
     DepthRequest,
     DepthState,
     DepthStateFrame,
@@ -194,6 +202,7 @@ class VehicleSetup:
     navigation error included (it is where its NAV says it was); None: do not range."""
     sound_speed_mps: float = SOUND_SPEED_MPS
     transmit_s: float = 20.0
+    failsafe: FailsafeLimits = field(default_factory=FailsafeLimits)
     range_finder_m: float = 60.0
     """At the surface: time to take a fix and send the data before diving."""
 
@@ -271,6 +280,15 @@ class VehicleLoop:
         # (length, half width) of each pattern for this fleet: fixed by its size and spacing.
         self._extents = {p: _extent_m(p, len(setup.fleet_ids), setup.spacing_m) for p in Pattern}
         self.avoid = Avoidance(self.id, AvoidanceConfig(safety_m=setup.safety_distance_m, range_m=setup.range_finder_m))
+        self.failsafe = FailsafeMonitor(self.id, setup.failsafe)
+        self.failsafe_actions: list[FailsafeAction] = []
+        self._board_last_s: float | None = None
+        self._actuator: ActuatorFrame | None = None
+        self._acoustic_last_s: float | None = None
+        self._degraded_since: float | None = None
+        self._infeasible_since: float | None = None
+        self._mission_start_s: float | None = None
+        self._aborting = False
 
     # ------------------------------------------------------------ the tick
 
@@ -286,6 +304,9 @@ class VehicleLoop:
         self._take_frames(self.board.poll())
         est = self.ekf.estimate()
         self._health = self.ekf.health()
+        self._degraded_since = (
+            (t_s if self._degraded_since is None else self._degraded_since) if self._health is Health.DEGRADED else None
+        )
         self._take_acoustic(t_s)
         for message in self.avoid.tick(t_s):
             self.modem.send(message)
@@ -303,9 +324,15 @@ class VehicleLoop:
             self._raise(MissionEvent.START, t_s)
         for event in self._events(t_s, est):
             self._raise(event, t_s)
+        self._check_failsafes(t_s, est)
         self._apply(on_tick(self.mission, t_s), t_s)
         self._act_held(t_s)
         slot, decision = self._steer(t_s, est)
+        if decision is not None:
+            infeasible = decision.status is ControlStatus.INFEASIBLE
+            self._infeasible_since = (
+                (t_s if self._infeasible_since is None else self._infeasible_since) if infeasible else None
+            )
         self._tell_fleet(t_s, est)
         frame = self.modem.tick(t_s)
         if frame is not None:
@@ -337,6 +364,9 @@ class VehicleLoop:
     def _take_frames(self, frames: Sequence[SensorFrame]) -> None:
         for frame in frames:
             self.ekf.process(frame)
+            self._board_last_s = self._t
+            if isinstance(frame, ActuatorFrame):
+                self._actuator = frame
             if isinstance(frame, RangeFrame):
                 if frame.range_m is None:
                     continue  # no return: nothing to map (and most pings in open water)
@@ -367,6 +397,7 @@ class VehicleLoop:
     def _take_acoustic(self, t_s: float) -> None:
         for rx in self.modem.poll(t_s):
             src, msg = rx.source_id, rx.message
+            self._acoustic_last_s = t_s
             if isinstance(msg, NavMessage):
                 report = NeighbourReport(src, msg.t_s, (msg.x_m, msg.y_m), msg.heading_rad, msg.speed_mps)
                 self._range_to(t_s, report, rx.travel_time_s)
@@ -425,7 +456,7 @@ class VehicleLoop:
             self._surfacing_vehicle,
             live,
             frozenset(self._surfaced_ids),
-            self._health is Health.FAILED,
+            self._health is Health.FAILED or self._aborting,
         )
 
     def _events(self, t_s: float, est: Estimate) -> list[MissionEvent]:
@@ -469,6 +500,35 @@ class VehicleLoop:
         if end_of_mission and (transmitted or self._live_ids(t_s) <= self._surfaced_ids):
             events.append(MissionEvent.ALL_SURFACED)
         return events
+
+    def _check_failsafes(self, t_s: float, est: Estimate) -> None:
+        """Feed the failsafe monitor; an abort-class trip raises FAULT (ABORT: surface, thrust zero)."""
+        if self.mode is MissionMode.IDLE:
+            return
+        if self._mission_start_s is None:
+            self._mission_start_s = t_s
+        underway = self.mode not in _STOPPED_MODES and self._depth is DepthState.SUBMERGED
+        obs = TickObservation(
+            t_s,
+            self._mission_start_s,
+            self._board_last_s,
+            None if self._actuator is None else self._actuator.t_s,
+            self._command.rudder_rad if underway else None,
+            None if self._actuator is None or not underway else self._actuator.rudder_rad,
+            self._health is Health.FAILED,
+            self._degraded_since,
+            self._acoustic_last_s if len(self.setup.fleet_ids) > 1 else t_s,
+            (est.x_m, est.y_m),
+            self._infeasible_since,
+        )
+        for action in self.failsafe.update(obs):
+            self.failsafe_actions.append(action)
+            if self.log is not None:
+                level = LogLevel.ERROR if action.response is FailsafeResponse.ABORT else LogLevel.WARNING
+                self.log.log_event(t_s, level, f"failsafe {action.failsafe}: {action.detail} -> {action.response}")
+            if action.response is FailsafeResponse.ABORT:
+                self._aborting = True
+                self._raise(MissionEvent.FAULT, t_s)
 
     def _raise(self, event: MissionEvent, t_s: float) -> None:
         # The fleet takes a passage decision together, each vehicle its own (ANTICIPATED_EVENTS):

@@ -1,0 +1,219 @@
+"""The vehicle's failsafes: each a limit with a documented default, each trip recorded.
+
+The vehicle loop (simulator and daemon alike) feeds :class:`FailsafeMonitor`
+what it saw this tick; the monitor answers with the failsafes that tripped,
+each once, as :class:`FailsafeAction` records the loop logs, reports and acts
+on.  Each check is a small pure function of times and values, so a test can
+state the rule directly:
+
+- board link silent: no frame from the board for ``board_silent_s`` -> abort
+  (the board's own command timeout makes the vehicle safe too);
+- actuator status stale: no actuator frame for ``actuator_stale_s`` -> abort;
+- rudder stuck: the reported rudder more than ``rudder_mismatch_rad`` from
+  the commanded one for ``rudder_mismatch_s`` on end -> abort (a rate-limited
+  servo lags a step by well under a second; a jammed one never catches up);
+- estimator FAILED -> abort (the loop's FAULT); DEGRADED for longer than
+  ``estimator_degraded_max_s`` -> recorded (the surfacing for a fix it calls
+  for is the daemon issue's next step);
+- outside the geofence polygon, or the mission longer than ``mission_max_s``
+  -> abort;
+- no feasible control (the controller's INFEASIBLE) for ``infeasible_max_s``
+  on end -> abort;
+- every neighbour silent for ``acoustic_silent_loiter_s`` -> recorded (the
+  formation flies on dead-reckoned neighbours meanwhile).
+
+Times in seconds on the loop's clock; positions NED metres from the mission origin.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+
+from bridge.errors import InputError
+
+__all__ = [
+    "FailsafeAction",
+    "FailsafeKind",
+    "FailsafeLimits",
+    "FailsafeMonitor",
+    "FailsafeResponse",
+    "TickObservation",
+    "inside_polygon",
+    "persisted_s",
+    "silent_for_s",
+]
+
+
+class FailsafeKind(StrEnum):
+    BOARD_SILENT = "board_silent"
+    ACTUATOR_STALE = "actuator_stale"
+    RUDDER_STUCK = "rudder_stuck"
+    ESTIMATOR_FAILED = "estimator_failed"
+    ESTIMATOR_DEGRADED = "estimator_degraded"
+    GEOFENCE = "geofence"
+    MISSION_TIME = "mission_time"
+    INFEASIBLE_CONTROL = "infeasible_control"
+    ACOUSTIC_SILENT = "acoustic_silent"
+
+
+class FailsafeResponse(StrEnum):
+    ABORT = "abort"
+    """Surface: zero thrust, fins neutral (the automaton's ABORT)."""
+    RECORD = "record"
+    """Logged and reported; the mission goes on."""
+
+
+@dataclass(frozen=True)
+class FailsafeLimits:
+    """The limits; every default is the one the daemon's ``[failsafe]`` documents."""
+
+    board_silent_s: float = 2.0
+    actuator_stale_s: float = 2.0
+    rudder_mismatch_rad: float = math.radians(8.0)
+    rudder_mismatch_s: float = 5.0
+    estimator_degraded_max_s: float = 60.0
+    acoustic_silent_loiter_s: float = 120.0
+    mission_max_s: float = 14400.0
+    infeasible_max_s: float = 10.0
+    geofence_ne_m: tuple[tuple[float, float], ...] | None = None
+
+    def __post_init__(self) -> None:
+        for name in (
+            "board_silent_s",
+            "actuator_stale_s",
+            "rudder_mismatch_rad",
+            "rudder_mismatch_s",
+            "estimator_degraded_max_s",
+            "acoustic_silent_loiter_s",
+            "mission_max_s",
+            "infeasible_max_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputError(f"FailsafeLimits.{name}: expected a finite value > 0, got {value!r}")
+        if self.geofence_ne_m is not None and len(self.geofence_ne_m) < 3:
+            raise InputError(f"FailsafeLimits.geofence_ne_m: expected >= 3 vertices, got {len(self.geofence_ne_m)}")
+
+
+@dataclass(frozen=True)
+class FailsafeAction:
+    """One failsafe that tripped: when, on which vehicle, what it does, and why (for the log and the GCS)."""
+
+    t_s: float
+    vehicle_id: int
+    failsafe: FailsafeKind
+    response: FailsafeResponse
+    detail: str
+
+
+@dataclass(frozen=True)
+class TickObservation:
+    """What the loop saw this tick; ``None`` where it has not seen the thing yet."""
+
+    t_s: float
+    mission_start_s: float | None
+    board_last_s: float | None
+    actuator_last_s: float | None
+    rudder_commanded_rad: float | None
+    rudder_actual_rad: float | None
+    estimator_failed: bool
+    degraded_since_s: float | None
+    acoustic_last_s: float | None
+    position_ne_m: tuple[float, float]
+    infeasible_since_s: float | None
+
+
+def silent_for_s(t_s: float, last_s: float | None, since_s: float) -> float:
+    """How long something last heard at ``last_s`` (never: counted from ``since_s``) has been silent."""
+    return t_s - (since_s if last_s is None else last_s)
+
+
+def persisted_s(t_s: float, since_s: float | None) -> float:
+    """How long a condition that has held since ``since_s`` (None: it does not hold) has held."""
+    return 0.0 if since_s is None else t_s - since_s
+
+
+def inside_polygon(point_ne_m: tuple[float, float], polygon_ne_m: Sequence[tuple[float, float]]) -> bool:
+    """Even-odd rule: whether the point lies inside the simple polygon (a vertex list, not closed)."""
+    x, y = point_ne_m
+    inside = False
+    n = len(polygon_ne_m)
+    for i in range(n):
+        x1, y1 = polygon_ne_m[i]
+        x2, y2 = polygon_ne_m[(i + 1) % n]
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+class FailsafeMonitor:
+    """Checks one vehicle's limits each tick; each failsafe trips once and then stays tripped."""
+
+    def __init__(self, vehicle_id: int, limits: FailsafeLimits, started_s: float = 0.0) -> None:
+        self.vehicle_id = vehicle_id
+        self.limits = limits
+        self.started_s = started_s
+        self.tripped: dict[FailsafeKind, FailsafeAction] = {}
+        self._mismatch_since: float | None = None
+
+    def update(self, obs: TickObservation) -> list[FailsafeAction]:
+        """The failsafes that trip at this tick (each at most once in a run)."""
+        lim, t = self.limits, obs.t_s
+        found: list[tuple[FailsafeKind, FailsafeResponse, str]] = []
+        board = silent_for_s(t, obs.board_last_s, self.started_s)
+        if board > lim.board_silent_s:
+            found.append((FailsafeKind.BOARD_SILENT, FailsafeResponse.ABORT, f"no board frame for {board:.1f} s"))
+        actuators = silent_for_s(t, obs.actuator_last_s, self.started_s)
+        if actuators > lim.actuator_stale_s:
+            found.append(
+                (FailsafeKind.ACTUATOR_STALE, FailsafeResponse.ABORT, f"no actuator status for {actuators:.1f} s")
+            )
+        if obs.rudder_commanded_rad is not None and obs.rudder_actual_rad is not None:
+            off = abs(obs.rudder_actual_rad - obs.rudder_commanded_rad) > lim.rudder_mismatch_rad
+            self._mismatch_since = (t if self._mismatch_since is None else self._mismatch_since) if off else None
+        if persisted_s(t, self._mismatch_since) >= lim.rudder_mismatch_s:
+            found.append(
+                (
+                    FailsafeKind.RUDDER_STUCK,
+                    FailsafeResponse.ABORT,
+                    f"rudder at {math.degrees(obs.rudder_actual_rad or 0.0):.1f} deg, commanded "
+                    f"{math.degrees(obs.rudder_commanded_rad or 0.0):.1f} deg, for {lim.rudder_mismatch_s:.0f} s",
+                )
+            )
+        if obs.estimator_failed:
+            found.append((FailsafeKind.ESTIMATOR_FAILED, FailsafeResponse.ABORT, "navigation estimator FAILED"))
+        degraded = persisted_s(t, obs.degraded_since_s)
+        if degraded > lim.estimator_degraded_max_s:
+            found.append(
+                (FailsafeKind.ESTIMATOR_DEGRADED, FailsafeResponse.RECORD, f"estimator DEGRADED for {degraded:.0f} s")
+            )
+        if obs.mission_start_s is not None:
+            if lim.geofence_ne_m is not None and not inside_polygon(obs.position_ne_m, lim.geofence_ne_m):
+                n, e = obs.position_ne_m
+                found.append(
+                    (FailsafeKind.GEOFENCE, FailsafeResponse.ABORT, f"outside the geofence at ({n:.0f}, {e:.0f}) m")
+                )
+            elapsed = t - obs.mission_start_s
+            if elapsed > lim.mission_max_s:
+                found.append((FailsafeKind.MISSION_TIME, FailsafeResponse.ABORT, f"mission time {elapsed:.0f} s"))
+            silent = silent_for_s(t, obs.acoustic_last_s, obs.mission_start_s)
+            if silent > lim.acoustic_silent_loiter_s:
+                found.append(
+                    (FailsafeKind.ACOUSTIC_SILENT, FailsafeResponse.RECORD, f"no neighbour heard for {silent:.0f} s")
+                )
+        infeasible = persisted_s(t, obs.infeasible_since_s)
+        if infeasible > lim.infeasible_max_s:
+            found.append(
+                (FailsafeKind.INFEASIBLE_CONTROL, FailsafeResponse.ABORT, f"no feasible control for {infeasible:.0f} s")
+            )
+        out = []
+        for kind, response, detail in found:
+            if kind in self.tripped:
+                continue
+            action = FailsafeAction(t, self.vehicle_id, kind, response, detail)
+            self.tripped[kind] = action
+            out.append(action)
+        return out
