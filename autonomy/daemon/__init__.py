@@ -1,0 +1,18 @@
+"""The vehicle daemon's foundations: systemd integration, its config file, its persisted mission state.
+
+What ``rasauv daemon`` (run by ``deploy/systemd/rasauv@.service``) builds on:
+
+- :mod:`autonomy.daemon.systemd`: ``sd_notify`` (READY, STATUS, STOPPING)
+  and the watchdog pinged from the control loop's own tick;
+- :mod:`autonomy.daemon.config`: ``/etc/rasauv/vehicle-<id>.toml``, its
+  links, rates, failsafe limits and directories;
+- :mod:`autonomy.daemon.state`: the mission snapshot written atomically
+  to the state directory, so a restarted daemon can resume.
+
+The loop itself is :class:`autonomy.vehicle.VehicleLoop`; the daemon only
+gives it a real clock and real transports.
+"""
+
+from autonomy.daemon.systemd import SystemdNotifier, Watchdog, ping_due, watchdog_from_environ
+
+__all__ = ["SystemdNotifier", "Watchdog", "ping_due", "watchdog_from_environ"]
