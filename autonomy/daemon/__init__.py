@@ -13,6 +13,16 @@ The loop itself is :class:`autonomy.vehicle.VehicleLoop`; the daemon only
 gives it a real clock and real transports.
 """
 
+from autonomy.daemon.config import DaemonConfig, FailsafeConfig, RatesConfig, load_daemon_config
 from autonomy.daemon.systemd import SystemdNotifier, Watchdog, ping_due, watchdog_from_environ
 
-__all__ = ["SystemdNotifier", "Watchdog", "ping_due", "watchdog_from_environ"]
+__all__ = [
+    "DaemonConfig",
+    "FailsafeConfig",
+    "RatesConfig",
+    "SystemdNotifier",
+    "Watchdog",
+    "load_daemon_config",
+    "ping_due",
+    "watchdog_from_environ",
+]
