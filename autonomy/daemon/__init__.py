@@ -14,15 +14,19 @@ gives it a real clock and real transports.
 """
 
 from autonomy.daemon.config import DaemonConfig, FailsafeConfig, RatesConfig, load_daemon_config
+from autonomy.daemon.state import MissionSnapshot, load_snapshot, save_snapshot
 from autonomy.daemon.systemd import SystemdNotifier, Watchdog, ping_due, watchdog_from_environ
 
 __all__ = [
     "DaemonConfig",
     "FailsafeConfig",
+    "MissionSnapshot",
     "RatesConfig",
     "SystemdNotifier",
     "Watchdog",
     "load_daemon_config",
+    "load_snapshot",
     "ping_due",
+    "save_snapshot",
     "watchdog_from_environ",
 ]
