@@ -63,7 +63,7 @@ def test_every_shipped_config_loads(path: Path) -> None:
 def test_defaults_are_the_documented_ones(tmp_path: Path) -> None:
     config = load_daemon_config(_write(tmp_path, MINIMAL))
     f = config.failsafe
-    assert (f.board_silent_s, f.actuator_stale_s, f.estimator_degraded_max_s) == (2.0, 0.5, 60.0)
+    assert (f.board_silent_s, f.actuator_stale_s, f.estimator_degraded_max_s) == (2.0, 2.0, 60.0)
     assert (f.acoustic_silent_loiter_s, f.acoustic_silent_surface_s) == (120.0, 600.0)
     assert (f.mission_max_s, f.infeasible_max_s, f.geofence_lat_lon_deg) == (14400.0, 10.0, None)
     assert (config.rates.estimator_hz, config.rates.telemetry_hz) == (20.0, 2.0)
@@ -267,3 +267,14 @@ def test_the_config_is_frozen(tmp_path: Path) -> None:
     config: DaemonConfig = load_daemon_config(_write(tmp_path, MINIMAL))
     with pytest.raises(ValueError, match="frozen"):
         config.vehicle_id = 3  # type: ignore[misc]
+
+
+def test_the_failsafe_section_gives_the_vehicle_loop_its_limits_with_the_same_defaults() -> None:
+    from autonomy.daemon.config import FailsafeConfig
+    from autonomy.vehicle.failsafe import FailsafeLimits
+
+    assert FailsafeConfig().limits(41.185, -8.706) == FailsafeLimits()
+    fenced = FailsafeConfig(geofence_lat_lon_deg=[[41.18, -8.71], [41.19, -8.71], [41.19, -8.70]])
+    fence = fenced.limits(41.18, -8.71).geofence_ne_m
+    assert fence is not None and fence[0] == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert fence[1][0] == pytest.approx(1112.0, rel=0.01)  # 0.01 deg of latitude north

@@ -62,6 +62,7 @@ from typing import Annotated
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from autonomy.vehicle.failsafe import FailsafeLimits
 from bridge.acoustic.transport import ZenohLinkConfig, tx_key
 from bridge.board import BoardLinkConfig
 from bridge.errors import ConfigError
@@ -115,9 +116,13 @@ class FailsafeConfig(FileSection):
     board_silent_s: Seconds = 2.0
     """No frame at all from the board for this long: ABORT.  The board sends at 10-20 Hz, and its own
     command timeout (1 s in the emulator) has already stopped the propeller by then."""
-    actuator_stale_s: Seconds = 0.5
-    """The actuators' actual state older than this is stale (as ``[board.can] status_timeout_s``):
-    the command is not known to be applied."""
+    actuator_stale_s: Seconds = 2.0
+    """The actuators' actual state older than this is stale: the command is not known to be applied; ABORT.
+    Twenty missed reports at the board's 10 Hz: an abort ends the mission, and one UDP hiccup must not."""
+    rudder_mismatch_deg: Annotated[float, Field(gt=0.0, le=45.0, allow_inf_nan=False)] = 8.0
+    rudder_mismatch_s: Seconds = 5.0
+    """The rudder reported more than ``rudder_mismatch_deg`` from its command for this long without a
+    break: stuck (a servo slews a full step in well under a second); ABORT."""
     estimator_degraded_max_s: Seconds = 60.0
     """The EKF DEGRADED (a needed sensor stale, or position sigma over its bound) this long: surface for a fix."""
     acoustic_silent_loiter_s: Seconds = 120.0
@@ -157,6 +162,21 @@ class FailsafeConfig(FileSection):
                 f"acoustic_silent_loiter_s ({self.acoustic_silent_loiter_s:g}): the vehicle loiters first"
             )
         return self
+
+    def limits(self, origin_lat_deg: float, origin_lon_deg: float) -> FailsafeLimits:
+        """The vehicle loop's limits (:class:`~autonomy.vehicle.failsafe.FailsafeLimits`) for a mission origin."""
+        return FailsafeLimits(
+            board_silent_s=self.board_silent_s,
+            actuator_stale_s=self.actuator_stale_s,
+            rudder_mismatch_rad=math.radians(self.rudder_mismatch_deg),
+            rudder_mismatch_s=self.rudder_mismatch_s,
+            estimator_degraded_max_s=self.estimator_degraded_max_s,
+            acoustic_silent_loiter_s=self.acoustic_silent_loiter_s,
+            acoustic_silent_surface_s=self.acoustic_silent_surface_s,
+            mission_max_s=self.mission_max_s,
+            infeasible_max_s=self.infeasible_max_s,
+            geofence_ne_m=self.geofence_ne_m(origin_lat_deg, origin_lon_deg),
+        )
 
     def geofence_ne_m(self, origin_lat_deg: float, origin_lon_deg: float) -> tuple[tuple[float, float], ...] | None:
         """The fence in the local NED frame of a mission origin: (north, east) m per vertex; None without one."""

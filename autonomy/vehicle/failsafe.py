@@ -76,6 +76,7 @@ class FailsafeLimits:
     rudder_mismatch_s: float = 5.0
     estimator_degraded_max_s: float = 60.0
     acoustic_silent_loiter_s: float = 120.0
+    acoustic_silent_surface_s: float = 600.0
     mission_max_s: float = 14400.0
     infeasible_max_s: float = 10.0
     geofence_ne_m: tuple[tuple[float, float], ...] | None = None
@@ -88,6 +89,7 @@ class FailsafeLimits:
             "rudder_mismatch_s",
             "estimator_degraded_max_s",
             "acoustic_silent_loiter_s",
+            "acoustic_silent_surface_s",
             "mission_max_s",
             "infeasible_max_s",
         ):
