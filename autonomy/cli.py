@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE
 from bridge.errors import RasauvError
+from bridge.shipped import shipped_file
 from vehicle_model import ModelCoefficients, load_vehicle_params, speed_step, steady_turn
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
 
@@ -758,7 +759,8 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
 def _add_emulate_parser(sub: _Subparsers) -> None:
     em = sub.add_parser("emulate", help="one emulated vehicle in real time, answering on the board's MAVLink/CAN wires")
-    em.add_argument("--config", required=True, help="emulator config (TOML; see config/emulate/)")
+    example = shipped_file("config", "emulate", "vehicle-1.toml")
+    em.add_argument("--config", required=True, help=f"emulator config (TOML), e.g. the shipped {example}")
     em.add_argument(
         "--duration",
         type=_positive("the duration must be > 0 s"),

@@ -65,13 +65,17 @@ from bridge.mavlink.gcs import (
 )
 from bridge.mavlink.params import ParameterStore
 from bridge.records import MissionMode
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 from bridge.transport import UdpTransport
 from vehicle_model import EmulatedVehicle, EmulatorConfig, load_vehicle_params
 from vehicle_model.board import EmulatedBoard, actuator_limits
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
 
-__all__ = ["EmulateConfig", "EmulatedProcess", "load_emulate_config", "run_realtime"]
+__all__ = ["EXAMPLE_EMULATE_CONFIG", "EmulateConfig", "EmulatedProcess", "load_emulate_config", "run_realtime"]
+
+EXAMPLE_EMULATE_CONFIG = shipped_file("config", "emulate", "vehicle-1.toml")
+"""The shipped example (``config/emulate/vehicle-1.toml``): vehicle 1 of the paper's scenario, MAVLink on loopback."""
 
 
 class BoardSideConfig(FileSection):

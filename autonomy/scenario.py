@@ -16,6 +16,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from bridge.errors import ConfigError
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 from vehicle_model import Circle, CurrentField, Polygon, VehicleState, World
 
@@ -26,7 +27,8 @@ __all__ = [
     "load_scenario",
 ]
 
-DEFAULT_SCENARIO_FILE = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "paper-fig6.toml"
+DEFAULT_SCENARIO_FILE = shipped_file("config", "scenarios", "paper-fig6.toml")
+"""The paper's mission: the checkout's ``config/scenarios/paper-fig6.toml``, or the installed copy."""
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

@@ -21,6 +21,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from bridge.errors import ConfigError
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 
 __all__ = [
@@ -31,7 +32,8 @@ __all__ = [
     "load_vehicle_params",
 ]
 
-DEFAULT_VEHICLE_FILE = Path(__file__).resolve().parents[1] / "config" / "vehicles" / "remus100.toml"
+DEFAULT_VEHICLE_FILE = shipped_file("config", "vehicles", "remus100.toml")
+"""The REMUS 100 of the paper: the checkout's ``config/vehicles/remus100.toml``, or the installed copy."""
 
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from autonomy.control.config import (
+    DEFAULT_CONTROLLERS_FILE,
     DEFAULT_SETTINGS,
     ControllerSettings,
     LosPidConfig,
@@ -37,6 +38,7 @@ from vehicle_model import ModelCoefficients
 
 __all__ = [
     "CONTROLLERS",
+    "DEFAULT_CONTROLLERS_FILE",
     "DEFAULT_SETTINGS",
     "NO_CONTEXT",
     "AsMpc",

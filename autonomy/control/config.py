@@ -13,9 +13,11 @@ from typing import Annotated
 
 from pydantic import Field, model_validator
 
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import Settings, load_toml
 
 __all__ = [
+    "DEFAULT_CONTROLLERS_FILE",
     "DEFAULT_SETTINGS",
     "ControllerSettings",
     "LosPidConfig",
@@ -135,6 +137,10 @@ DEFAULT_SETTINGS = ControllerSettings()
 """Every controller's defaults (what the benchmark flies)."""
 
 
-def load_controller_settings(path: Path | str) -> ControllerSettings:
+DEFAULT_CONTROLLERS_FILE = shipped_file("config", "controllers.toml")
+"""The shipped controller file (``config/controllers.toml``): every section at the defaults, to copy and edit."""
+
+
+def load_controller_settings(path: Path | str = DEFAULT_CONTROLLERS_FILE) -> ControllerSettings:
     """Read a controller file; errors name the file, the section and the key."""
     return load_toml(Path(path), ControllerSettings, "controller settings")

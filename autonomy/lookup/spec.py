@@ -23,13 +23,15 @@ from numpy.typing import NDArray
 from pydantic import AfterValidator, BeforeValidator, Field, field_validator, model_validator
 
 from bridge.errors import ConfigError
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 from vehicle_model.params import ModelCoefficients
 from vehicle_model.trim import straight_run_rpm
 
 __all__ = ["DEFAULT_SPEC_FILE", "TableSpec", "estimated_build_bytes", "file_sha256", "load_spec"]
 
-DEFAULT_SPEC_FILE = Path(__file__).resolve().parents[2] / "tables" / "remus100.toml"
+DEFAULT_SPEC_FILE = shipped_file("tables", "remus100.toml")
+"""The default table spec: the checkout's ``tables/remus100.toml``, or the installed copy."""
 
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]

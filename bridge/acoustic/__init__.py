@@ -39,6 +39,7 @@ from bridge.acoustic.messages import (
 )
 from bridge.acoustic.modem import AcousticModem, ReceivedMessage
 from bridge.acoustic.transport import (
+    DEFAULT_ZENOH_CONFIG,
     AcousticTransport,
     MemoryAcousticTransport,
     ZenohAcousticTransport,
@@ -50,6 +51,7 @@ from bridge.acoustic.transport import (
 )
 
 __all__ = [
+    "DEFAULT_ZENOH_CONFIG",
     "AcousticDecodeError",
     "AcousticMessage",
     "AcousticModem",

@@ -31,9 +31,11 @@ import zenoh
 from pydantic import Field
 
 from bridge.errors import ConfigError
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection
 
 __all__ = [
+    "DEFAULT_ZENOH_CONFIG",
     "AcousticTransport",
     "Arrival",
     "MemoryAcousticTransport",
@@ -46,6 +48,9 @@ __all__ = [
     "vehicle_of_tx_key",
     "zenoh_config",
 ]
+
+DEFAULT_ZENOH_CONFIG = shipped_file("config", "zenoh", "peer.json5")
+"""The shipped Zenoh session config (``config/zenoh/peer.json5``): a peer, multicast scouting off."""
 
 _FLEET_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 

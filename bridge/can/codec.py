@@ -55,6 +55,7 @@ from bridge.records import (
     RangeFrame,
     SensorFrame,
 )
+from bridge.shipped import shipped_file
 
 __all__ = [
     "COUNTER_MODULO",
@@ -76,8 +77,8 @@ __all__ = [
     "frame_crc",
 ]
 
-DEFAULT_DBC = Path(__file__).resolve().parents[2] / "config" / "can" / "rasauv.dbc"
-"""The project's DBC, found relative to the repository (it becomes package data later)."""
+DEFAULT_DBC = shipped_file("config", "can", "rasauv.dbc")
+"""The project's DBC: the checkout's ``config/can/rasauv.dbc``, or the installed copy."""
 
 COUNTER_MODULO = 16
 """The rolling counter is 4 bits."""
