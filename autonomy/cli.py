@@ -278,8 +278,9 @@ def _cmd_bench_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_tables_build(args: argparse.Namespace) -> int:
-    from autonomy.lookup.build import build_tables, default_table_dir
+    from autonomy.lookup.build import build_tables
     from autonomy.lookup.spec import load_spec
+    from autonomy.lookup.store import default_table_dir
 
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_table_dir(spec)
@@ -567,9 +568,13 @@ def _add_bench_parsers(sub: _Subparsers) -> None:
 def _add_tables_parsers(sub: _Subparsers) -> None:
     tables = sub.add_parser("tables", help="build, inspect and verify the look-up tables")
     tsub = tables.add_subparsers(dest="tables", required=True, metavar="ACTION")
-    tb = tsub.add_parser("build", help="build the tables of a spec (default: tables/remus100.toml)")
-    tb.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC_FILE), help="table build spec (TOML)")
-    tb.add_argument("--out", help="output directory (default: tables/<name>/ beside the spec)")
+    tb = tsub.add_parser("build", help="build the tables of a spec (default: the shipped tables/remus100.toml)")
+    tb.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC_FILE), help="table build spec (TOML; %(default)s)")
+    tb.add_argument(
+        "--out",
+        help="output directory (default: $RASAUV_TABLES/<name>/ if set, else <name>/ beside the spec; "
+        "for an installed spec ~/.local/share/rasauv/tables/<name>/, under $XDG_DATA_HOME if set)",
+    )
     _add_jobs(tb)
     tb.add_argument("--quiet", action="store_true", help="no progress bar")
     tb.set_defaults(func=_cmd_tables_build)

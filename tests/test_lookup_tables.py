@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -262,6 +263,22 @@ def test_missing_manifest_is_refused(built: tuple[TableSpec, Path, dict[str, Any
     (d / MANIFEST).unlink()
     with pytest.raises(TableError, match=r"manifest\.json: no table manifest here"):
         open_table_dir(d, built[0])
+
+
+def test_missing_tables_name_the_command_that_builds_them_there(
+    built: tuple[TableSpec, Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    expected = f"build the tables with: rasauv tables build {built[0].path} --out {tmp_path / 'absent'}"
+    with pytest.raises(TableError, match=re.escape(expected)):
+        LookupTables.open(tmp_path / "absent", built[0])
+
+
+def test_open_without_a_directory_looks_in_the_default_table_dir(
+    built: tuple[TableSpec, Path, dict[str, Any]], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    shutil.copytree(built[1], tmp_path / built[0].name)
+    monkeypatch.setenv("RASAUV_TABLES", str(tmp_path))
+    assert LookupTables.open(spec=built[0]).manifest["spec_sha256"] == built[2]["spec_sha256"]
 
 
 def test_missing_array_is_refused_with_how_to_rebuild(

@@ -31,7 +31,7 @@ from autonomy.lookup.proposition2 import (
     sample_admissible_states,
 )
 from autonomy.lookup.spec import TableSpec, load_spec
-from autonomy.lookup.store import check_output_dir, write_table_dir
+from autonomy.lookup.store import check_output_dir, default_table_dir, write_table_dir
 from autonomy.lookup.value import (
     ValueSolution,
     loiter_grid,
@@ -42,14 +42,9 @@ from autonomy.lookup.value import (
 )
 from vehicle_model import ModelCoefficients, integrate, load_vehicle_params, trim_thrust_n
 
-__all__ = ["build_tables", "default_table_dir"]
+__all__ = ["build_tables"]
 
 _SEED = 20260101  # the build's only randomness: where Proposition 2 and the bin check sample
-
-
-def default_table_dir(spec: TableSpec) -> Path:
-    """Built tables live beside their spec: tables/<name>/."""
-    return spec.path.parent / spec.name
 
 
 def _bin_values(spec: TableSpec) -> list[tuple[float, ...]]:
@@ -194,7 +189,7 @@ def build_tables(
     jobs: int = 1,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Build every table of ``spec`` into ``out`` (default: beside the spec); returns the manifest."""
+    """Build every table of ``spec`` into ``out`` (default: ``default_table_dir(spec)``); returns the manifest."""
     started = time.perf_counter()
     out = out if out is not None else default_table_dir(spec)
     check_output_dir(out)  # before minutes of work, not after

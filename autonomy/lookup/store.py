@@ -17,6 +17,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
@@ -29,17 +30,20 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from autonomy.lookup.spec import TableSpec, file_sha256
 from bridge.errors import RasauvError
+from bridge.shipped import in_installed_package
 from bridge.tomlconfig import format_validation_error
 
 __all__ = [
     "FORMAT_VERSION",
     "MANIFEST",
+    "TABLES_ENV",
     "StaleTableError",
     "StoredTable",
     "TableError",
     "builder_sha256",
     "canonical_sha256",
     "check_output_dir",
+    "default_table_dir",
     "open_table_dir",
     "read_manifest",
     "write_table_dir",
@@ -47,6 +51,8 @@ __all__ = [
 
 FORMAT_VERSION = 3  # 3: the manifest's own checksum
 MANIFEST = "manifest.json"
+TABLES_ENV = "RASAUV_TABLES"
+"""The environment variable naming the folder of built tables (one ``<name>/`` per spec) of an install."""
 
 
 class TableError(RasauvError, ValueError):
@@ -98,6 +104,32 @@ def _package_version() -> str:
 
 def _rebuild_hint(spec_path: Path | str, directory: Path) -> str:
     return f"rebuild it with: rasauv tables build {spec_path} --out {directory}"
+
+
+def default_table_dir(spec: TableSpec, environ: Mapping[str, str] | None = None) -> Path:
+    """Where the tables of ``spec`` are built, and looked for, when no directory is given.
+
+    The first that applies (``environ`` defaults to the process's):
+
+    1. ``$RASAUV_TABLES/<name>`` when RASAUV_TABLES is set: a vehicle's
+       ``/var/lib/rasauv/tables``, or any folder the tables were copied to;
+    2. ``<name>/`` beside the spec: a checkout's ``tables/remus100/``, or
+       beside a spec file of one's own;
+    3. for a spec shipped inside an installed rasauv (site-packages is not
+       written to): ``$XDG_DATA_HOME/rasauv/tables/<name>``, by default
+       ``~/.local/share/rasauv/tables/<name>``.
+    """
+    env = os.environ if environ is None else environ
+    if env.get(TABLES_ENV):
+        return Path(env[TABLES_ENV]).expanduser() / spec.name
+    if not in_installed_package(spec.path):
+        return spec.path.parent / spec.name
+    data_home = (
+        Path(env["XDG_DATA_HOME"])
+        if env.get("XDG_DATA_HOME")
+        else Path(env.get("HOME") or Path.home()) / ".local" / "share"
+    )
+    return data_home / "rasauv" / "tables" / spec.name
 
 
 def canonical_sha256(manifest: Mapping[str, Any]) -> str:
@@ -182,14 +214,18 @@ class _ManifestHead(BaseModel):
     manifest_sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
 
 
-def read_manifest(directory: Path) -> dict[str, Any]:
+def read_manifest(directory: Path, spec_path: Path | str = "SPEC") -> dict[str, Any]:
     """The verified manifest of a table directory: well-formed, of a format we read, unaltered.
 
     A table of an older format is stale (:class:`StaleTableError`: rebuilding fixes it).
+    ``spec_path`` is the spec that a missing table is to be built from, for the message.
     """
     path = directory / MANIFEST
     if not path.is_file():
-        raise TableError(f"{path}: no table manifest here (not built, or the build did not finish)")
+        raise TableError(
+            f"{path}: no table manifest here (not built, or the build did not finish); "
+            f"build the tables with: rasauv tables build {spec_path} --out {directory}"
+        )
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -226,7 +262,7 @@ def open_table_dir(directory: Path | str, spec: TableSpec | None = None, check_s
     sizes and shapes are always checked.
     """
     directory = Path(directory)
-    manifest = read_manifest(directory)
+    manifest = read_manifest(directory, spec.path if spec is not None else "SPEC")
     spec_path = spec.path if spec is not None else manifest.get("spec_file", "SPEC")
     hint = _rebuild_hint(spec_path, directory)
     if spec is not None:

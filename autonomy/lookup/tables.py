@@ -28,7 +28,7 @@ from autonomy.lookup.attainable import sideslip_mps
 from autonomy.lookup.bins import BinGrid
 from autonomy.lookup.interpolate import RegularGrid, kuhn_interpolate, kuhn_locate_3d
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE, TableSpec, load_spec
-from autonomy.lookup.store import StaleTableError, StoredTable, open_table_dir
+from autonomy.lookup.store import StaleTableError, StoredTable, default_table_dir, open_table_dir
 from autonomy.lookup.transform import place_cloud
 from autonomy.lookup.value import loiter_grid, out_of_grid_penalty, straight_grid
 from vehicle_model import ModelCoefficients, load_vehicle_params
@@ -251,10 +251,19 @@ class LookupTables:
 
     @classmethod
     def open(
-        cls, directory: Path | str, spec: TableSpec | Path | str = DEFAULT_SPEC_FILE, check_sums: bool = True
+        cls,
+        directory: Path | str | None = None,
+        spec: TableSpec | Path | str = DEFAULT_SPEC_FILE,
+        check_sums: bool = True,
     ) -> LookupTables:
+        """The verified tables of ``spec`` in ``directory`` (None: :func:`default_table_dir`); never builds.
+
+        Missing or stale tables are a :class:`~autonomy.lookup.store.TableError`
+        that names the command building them there.
+        """
         s = spec if isinstance(spec, TableSpec) else load_spec(spec)
-        return cls(open_table_dir(directory, s, check_sums=check_sums), s)
+        where = Path(directory) if directory is not None else default_table_dir(s)
+        return cls(open_table_dir(where, s, check_sums=check_sums), s)
 
     @property
     def n_candidates(self) -> int:
@@ -338,7 +347,7 @@ def ensure_tables(
     stale (another spec or vehicle file); a damaged one is an error, so a
     corrupted disk is seen, not papered over.
     """
-    from autonomy.lookup.build import build_tables, default_table_dir
+    from autonomy.lookup.build import build_tables
 
     spec = load_spec(spec_path)
     directory = directory if directory is not None else default_table_dir(spec)
