@@ -14,13 +14,14 @@ code.  Never a silent wrong answer.
 
 from __future__ import annotations
 
+import ast
 import datetime as _dt
 import hashlib
 import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,7 @@ __all__ = [
     "default_table_dir",
     "open_table_dir",
     "read_manifest",
+    "source_fingerprint",
     "write_table_dir",
 ]
 
@@ -65,33 +67,74 @@ class StaleTableError(TableError):
 
 # The code whose numerics the arrays depend on: a change to any of these changes the
 # tables' bits even when the spec and the vehicle file do not change.
-_BUILDER_SOURCES = (
-    "bridge/angles.py",
-    "vehicle_model/current.py",
-    "vehicle_model/dynamics.py",
-    "vehicle_model/integrate.py",
-    "vehicle_model/manoeuvres.py",
-    "vehicle_model/params.py",
-    "vehicle_model/state.py",
-    "vehicle_model/trim.py",
-    "autonomy/lookup/attainable.py",
-    "autonomy/lookup/bins.py",
-    "autonomy/lookup/build.py",
-    "autonomy/lookup/interpolate.py",
-    "autonomy/lookup/near_field.py",
-    "autonomy/lookup/proposition2.py",
-    "autonomy/lookup/spec.py",
-    "autonomy/lookup/value.py",
+_BUILDER_MODULES = (
+    "bridge.angles",
+    "vehicle_model.current",
+    "vehicle_model.dynamics",
+    "vehicle_model.integrate",
+    "vehicle_model.manoeuvres",
+    "vehicle_model.params",
+    "vehicle_model.state",
+    "vehicle_model.trim",
+    "autonomy.lookup.attainable",
+    "autonomy.lookup.bins",
+    "autonomy.lookup.build",
+    "autonomy.lookup.interpolate",
+    "autonomy.lookup.near_field",
+    "autonomy.lookup.proposition2",
+    "autonomy.lookup.spec",
+    "autonomy.lookup.value",
 )
-_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _canonical(node: object) -> object:
+    """A syntax tree as nested tuples: node type and fields, no positions, empty fields left out.
+
+    Left out rather than kept empty, so that a field a later Python adds to a
+    node (``type_params`` in 3.12) changes nothing for code that does not use
+    it: the builder's modules give the same fingerprint on 3.11, 3.12 and 3.13,
+    so tables built with one Python open with another.
+    """
+    if isinstance(node, ast.AST):
+        fields = ((name, _canonical(getattr(node, name, None))) for name in node._fields)
+        return (type(node).__name__, tuple((name, value) for name, value in fields if value not in (None, ())))
+    if isinstance(node, list):
+        return tuple(_canonical(item) for item in node if not _is_bare_string(item))
+    return node  # a constant, an identifier or an operator's name
+
+
+def _is_bare_string(statement: object) -> bool:
+    """A statement that is only a string literal: a docstring (of a module, class, function or attribute)."""
+    return (
+        isinstance(statement, ast.Expr)
+        and isinstance(statement.value, ast.Constant)
+        and isinstance(statement.value.value, str)
+    )
+
+
+def source_fingerprint(source: str) -> str:
+    """SHA-256 of a module's code as Python parses it: comments, layout and docstrings do not count.
+
+    A table depends on what the builder computes, not on how its source is
+    written: hashing the raw bytes made a comment edit mark every vehicle's
+    tables stale.  The hash is of the syntax tree (:func:`_canonical`), without
+    line numbers and without the statements that are bare strings, which do
+    nothing; any change of a name, a constant or an operator changes it.
+    """
+    return hashlib.sha256(repr(_canonical(ast.parse(source))).encode("utf-8")).hexdigest()
 
 
 def builder_sha256() -> str:
-    """SHA-256 of the table builder's source files, in a fixed order."""
+    """One fingerprint over the table builder's modules, in a fixed order.
+
+    The sources are read through :mod:`importlib.resources`, from wherever the
+    modules are imported from: a checkout or an installed wheel.
+    """
     h = hashlib.sha256()
-    for rel in _BUILDER_SOURCES:
-        h.update(rel.encode())
-        h.update((_ROOT / rel).read_bytes())
+    for module in _BUILDER_MODULES:
+        package, _, name = module.rpartition(".")
+        source = resources.files(package).joinpath(f"{name}.py").read_text(encoding="utf-8")
+        h.update(f"{module}:{source_fingerprint(source)}\n".encode())
     return h.hexdigest()
 
 
