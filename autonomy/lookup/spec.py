@@ -201,7 +201,7 @@ class TableSpec(_Section):
 
     schema_: Literal[2] = Field(alias="schema")
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-    """A name, not a path: the tables are written to tables/<name>/ beside the spec."""
+    """A name, not a path: the tables go to ``<name>/`` of the default table directory (store.default_table_dir)."""
     vehicle: str
     controls: Controls
     horizon: Horizon
