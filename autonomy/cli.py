@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 from autonomy.lookup.spec import DEFAULT_SPEC_FILE
 from bridge.errors import RasauvError
+from bridge.shipped import shipped_file
 from vehicle_model import ModelCoefficients, load_vehicle_params, speed_step, steady_turn
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
 
@@ -277,8 +278,9 @@ def _cmd_bench_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_tables_build(args: argparse.Namespace) -> int:
-    from autonomy.lookup.build import build_tables, default_table_dir
+    from autonomy.lookup.build import build_tables
     from autonomy.lookup.spec import load_spec
+    from autonomy.lookup.store import default_table_dir
 
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else default_table_dir(spec)
@@ -566,9 +568,13 @@ def _add_bench_parsers(sub: _Subparsers) -> None:
 def _add_tables_parsers(sub: _Subparsers) -> None:
     tables = sub.add_parser("tables", help="build, inspect and verify the look-up tables")
     tsub = tables.add_subparsers(dest="tables", required=True, metavar="ACTION")
-    tb = tsub.add_parser("build", help="build the tables of a spec (default: tables/remus100.toml)")
-    tb.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC_FILE), help="table build spec (TOML)")
-    tb.add_argument("--out", help="output directory (default: tables/<name>/ beside the spec)")
+    tb = tsub.add_parser("build", help="build the tables of a spec (default: the shipped tables/remus100.toml)")
+    tb.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC_FILE), help="table build spec (TOML; %(default)s)")
+    tb.add_argument(
+        "--out",
+        help="output directory (default: $RASAUV_TABLES/<name>/ if set, else <name>/ beside the spec; "
+        "for an installed spec ~/.local/share/rasauv/tables/<name>/, under $XDG_DATA_HOME if set)",
+    )
     _add_jobs(tb)
     tb.add_argument("--quiet", action="store_true", help="no progress bar")
     tb.set_defaults(func=_cmd_tables_build)
@@ -758,7 +764,8 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
 
 def _add_emulate_parser(sub: _Subparsers) -> None:
     em = sub.add_parser("emulate", help="one emulated vehicle in real time, answering on the board's MAVLink/CAN wires")
-    em.add_argument("--config", required=True, help="emulator config (TOML; see config/emulate/)")
+    example = shipped_file("config", "emulate", "vehicle-1.toml")
+    em.add_argument("--config", required=True, help=f"emulator config (TOML), e.g. the shipped {example}")
     em.add_argument(
         "--duration",
         type=_positive("the duration must be > 0 s"),

@@ -23,13 +23,15 @@ from numpy.typing import NDArray
 from pydantic import AfterValidator, BeforeValidator, Field, field_validator, model_validator
 
 from bridge.errors import ConfigError
+from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 from vehicle_model.params import ModelCoefficients
 from vehicle_model.trim import straight_run_rpm
 
 __all__ = ["DEFAULT_SPEC_FILE", "TableSpec", "estimated_build_bytes", "file_sha256", "load_spec"]
 
-DEFAULT_SPEC_FILE = Path(__file__).resolve().parents[2] / "tables" / "remus100.toml"
+DEFAULT_SPEC_FILE = shipped_file("tables", "remus100.toml")
+"""The default table spec: the checkout's ``tables/remus100.toml``, or the installed copy."""
 
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -199,7 +201,7 @@ class TableSpec(_Section):
 
     schema_: Literal[2] = Field(alias="schema")
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-    """A name, not a path: the tables are written to tables/<name>/ beside the spec."""
+    """A name, not a path: the tables go to ``<name>/`` of the default table directory (store.default_table_dir)."""
     vehicle: str
     controls: Controls
     horizon: Horizon

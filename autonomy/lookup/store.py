@@ -14,12 +14,14 @@ code.  Never a silent wrong answer.
 
 from __future__ import annotations
 
+import ast
 import datetime as _dt
 import hashlib
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
@@ -29,24 +31,30 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from autonomy.lookup.spec import TableSpec, file_sha256
 from bridge.errors import RasauvError
+from bridge.shipped import in_installed_package
 from bridge.tomlconfig import format_validation_error
 
 __all__ = [
     "FORMAT_VERSION",
     "MANIFEST",
+    "TABLES_ENV",
     "StaleTableError",
     "StoredTable",
     "TableError",
     "builder_sha256",
     "canonical_sha256",
     "check_output_dir",
+    "default_table_dir",
     "open_table_dir",
     "read_manifest",
+    "source_fingerprint",
     "write_table_dir",
 ]
 
 FORMAT_VERSION = 3  # 3: the manifest's own checksum
 MANIFEST = "manifest.json"
+TABLES_ENV = "RASAUV_TABLES"
+"""The environment variable naming the folder of built tables (one ``<name>/`` per spec) of an install."""
 
 
 class TableError(RasauvError, ValueError):
@@ -59,33 +67,74 @@ class StaleTableError(TableError):
 
 # The code whose numerics the arrays depend on: a change to any of these changes the
 # tables' bits even when the spec and the vehicle file do not change.
-_BUILDER_SOURCES = (
-    "bridge/angles.py",
-    "vehicle_model/current.py",
-    "vehicle_model/dynamics.py",
-    "vehicle_model/integrate.py",
-    "vehicle_model/manoeuvres.py",
-    "vehicle_model/params.py",
-    "vehicle_model/state.py",
-    "vehicle_model/trim.py",
-    "autonomy/lookup/attainable.py",
-    "autonomy/lookup/bins.py",
-    "autonomy/lookup/build.py",
-    "autonomy/lookup/interpolate.py",
-    "autonomy/lookup/near_field.py",
-    "autonomy/lookup/proposition2.py",
-    "autonomy/lookup/spec.py",
-    "autonomy/lookup/value.py",
+_BUILDER_MODULES = (
+    "bridge.angles",
+    "vehicle_model.current",
+    "vehicle_model.dynamics",
+    "vehicle_model.integrate",
+    "vehicle_model.manoeuvres",
+    "vehicle_model.params",
+    "vehicle_model.state",
+    "vehicle_model.trim",
+    "autonomy.lookup.attainable",
+    "autonomy.lookup.bins",
+    "autonomy.lookup.build",
+    "autonomy.lookup.interpolate",
+    "autonomy.lookup.near_field",
+    "autonomy.lookup.proposition2",
+    "autonomy.lookup.spec",
+    "autonomy.lookup.value",
 )
-_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _canonical(node: object) -> object:
+    """A syntax tree as nested tuples: node type and fields, no positions, empty fields left out.
+
+    Left out rather than kept empty, so that a field a later Python adds to a
+    node (``type_params`` in 3.12) changes nothing for code that does not use
+    it: the builder's modules give the same fingerprint on 3.11, 3.12 and 3.13,
+    so tables built with one Python open with another.
+    """
+    if isinstance(node, ast.AST):
+        fields = ((name, _canonical(getattr(node, name, None))) for name in node._fields)
+        return (type(node).__name__, tuple((name, value) for name, value in fields if value not in (None, ())))
+    if isinstance(node, list):
+        return tuple(_canonical(item) for item in node if not _is_bare_string(item))
+    return node  # a constant, an identifier or an operator's name
+
+
+def _is_bare_string(statement: object) -> bool:
+    """A statement that is only a string literal: a docstring (of a module, class, function or attribute)."""
+    return (
+        isinstance(statement, ast.Expr)
+        and isinstance(statement.value, ast.Constant)
+        and isinstance(statement.value.value, str)
+    )
+
+
+def source_fingerprint(source: str) -> str:
+    """SHA-256 of a module's code as Python parses it: comments, layout and docstrings do not count.
+
+    A table depends on what the builder computes, not on how its source is
+    written: hashing the raw bytes made a comment edit mark every vehicle's
+    tables stale.  The hash is of the syntax tree (:func:`_canonical`), without
+    line numbers and without the statements that are bare strings, which do
+    nothing; any change of a name, a constant or an operator changes it.
+    """
+    return hashlib.sha256(repr(_canonical(ast.parse(source))).encode("utf-8")).hexdigest()
 
 
 def builder_sha256() -> str:
-    """SHA-256 of the table builder's source files, in a fixed order."""
+    """One fingerprint over the table builder's modules, in a fixed order.
+
+    The sources are read through :mod:`importlib.resources`, from wherever the
+    modules are imported from: a checkout or an installed wheel.
+    """
     h = hashlib.sha256()
-    for rel in _BUILDER_SOURCES:
-        h.update(rel.encode())
-        h.update((_ROOT / rel).read_bytes())
+    for module in _BUILDER_MODULES:
+        package, _, name = module.rpartition(".")
+        source = resources.files(package).joinpath(f"{name}.py").read_text(encoding="utf-8")
+        h.update(f"{module}:{source_fingerprint(source)}\n".encode())
     return h.hexdigest()
 
 
@@ -98,6 +147,32 @@ def _package_version() -> str:
 
 def _rebuild_hint(spec_path: Path | str, directory: Path) -> str:
     return f"rebuild it with: rasauv tables build {spec_path} --out {directory}"
+
+
+def default_table_dir(spec: TableSpec, environ: Mapping[str, str] | None = None) -> Path:
+    """Where the tables of ``spec`` are built, and looked for, when no directory is given.
+
+    The first that applies (``environ`` defaults to the process's):
+
+    1. ``$RASAUV_TABLES/<name>`` when RASAUV_TABLES is set: a vehicle's
+       ``/var/lib/rasauv/tables``, or any folder the tables were copied to;
+    2. ``<name>/`` beside the spec: a checkout's ``tables/remus100/``, or
+       beside a spec file of one's own;
+    3. for a spec shipped inside an installed rasauv (site-packages is not
+       written to): ``$XDG_DATA_HOME/rasauv/tables/<name>``, by default
+       ``~/.local/share/rasauv/tables/<name>``.
+    """
+    env = os.environ if environ is None else environ
+    if env.get(TABLES_ENV):
+        return Path(env[TABLES_ENV]).expanduser() / spec.name
+    if not in_installed_package(spec.path):
+        return spec.path.parent / spec.name
+    data_home = (
+        Path(env["XDG_DATA_HOME"])
+        if env.get("XDG_DATA_HOME")
+        else Path(env.get("HOME") or Path.home()) / ".local" / "share"
+    )
+    return data_home / "rasauv" / "tables" / spec.name
 
 
 def canonical_sha256(manifest: Mapping[str, Any]) -> str:
@@ -182,14 +257,18 @@ class _ManifestHead(BaseModel):
     manifest_sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
 
 
-def read_manifest(directory: Path) -> dict[str, Any]:
+def read_manifest(directory: Path, spec_path: Path | str = "SPEC") -> dict[str, Any]:
     """The verified manifest of a table directory: well-formed, of a format we read, unaltered.
 
     A table of an older format is stale (:class:`StaleTableError`: rebuilding fixes it).
+    ``spec_path`` is the spec that a missing table is to be built from, for the message.
     """
     path = directory / MANIFEST
     if not path.is_file():
-        raise TableError(f"{path}: no table manifest here (not built, or the build did not finish)")
+        raise TableError(
+            f"{path}: no table manifest here (not built, or the build did not finish); "
+            f"build the tables with: rasauv tables build {spec_path} --out {directory}"
+        )
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -226,7 +305,7 @@ def open_table_dir(directory: Path | str, spec: TableSpec | None = None, check_s
     sizes and shapes are always checked.
     """
     directory = Path(directory)
-    manifest = read_manifest(directory)
+    manifest = read_manifest(directory, spec.path if spec is not None else "SPEC")
     spec_path = spec.path if spec is not None else manifest.get("spec_file", "SPEC")
     hint = _rebuild_hint(spec_path, directory)
     if spec is not None:
