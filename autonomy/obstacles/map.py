@@ -631,13 +631,17 @@ class ObstacleMap:
         """Union a cluster's points into a track, refit, and count the sighting."""
         pts = np.concatenate([track.own_points, cluster.points_ne_m])
         sig = np.concatenate([track.own_sigma, cluster.sigma_m])
-        track.own_points, track.own_sigma = _hull(pts, sig)
+        hull, hull_sigma = _hull(pts, sig)
+        # Most sightings of a rock already seen fall inside the hull of its points (two in three on
+        # paper-fig6): the own circle, a function of the hull alone, is then the same and not refitted.
+        same = np.array_equal(hull, track.own_points) and np.array_equal(hull_sigma, track.own_sigma)
+        track.own_points, track.own_sigma = hull, hull_sigma
         track.sightings += 1
         track.own_sightings += 1
         track.last_seen_t_s = max(track.last_seen_t_s, t_s)
-        self._refit(track)
+        self._refit(track, own_unchanged=same)
 
-    def _refit(self, track: _Track) -> None:
+    def _refit(self, track: _Track, own_unchanged: bool = False) -> None:
         """The own points' circle (fitted or enclosing), then the keep-clear circle fused with the neighbours'.
 
         A neighbour's radius is already a keep-clear radius (its R + k sigma),
@@ -653,7 +657,8 @@ class ObstacleMap:
         c = self.config
         k = c.inflation_sigmas
         if track.own_points.shape[0]:
-            track.own_circle, track.fitted = own_circle(track.own_points, c)
+            if not (own_unchanged and track.own_circle is not None):
+                track.own_circle, track.fitted = own_circle(track.own_points, c)
             track.sigma_m = float(track.own_sigma.max())
         else:
             track.own_circle, track.fitted = None, False
