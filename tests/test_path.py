@@ -125,3 +125,21 @@ def test_ras_mpc_flies_a_corner_without_cutting_it(k: ModelCoefficients) -> None
             worst = max(worst, abs(float(path.project(x[None, :2])[1][0])))
     assert follower.leg_index == 1
     assert worst < 2.0, f"{worst:.2f} m from the polyline in the turn"  # the arc's midpoint is 1.9 m from it
+
+
+def test_project_sigma_of_one_point_is_the_arrays_projection_to_the_bit() -> None:
+    path = Path(((0.0, 0.0), (100.0, 0.0), (100.0, 80.0), (30.0, 150.0)), 10.0)
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-50.0, 200.0, size=(500, 2))
+    sigma, _, _ = path.project(points)
+    for (x, y), expected in zip(points, sigma, strict=True):
+        assert path.project_sigma_m(float(x), float(y)) == float(expected)
+
+
+def test_point_at_agrees_with_the_legs_and_arcs_it_was_built_from() -> None:
+    path = Path(((0.0, 0.0), (100.0, 0.0), (100.0, 80.0)), 10.0)
+    assert path.point_at(50.0) == (50.0, 0.0)
+    assert path.point_at(150.0) == (100.0, 50.0)
+    assert path.point_at(-5.0) == (0.0, 0.0) and path.point_at(1e6) == (100.0, 80.0)
+    x, y = path.point_at(100.0)  # on the corner's arc, inside the sharp corner
+    assert x < 100.0 and y > 0.0

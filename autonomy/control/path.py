@@ -31,6 +31,7 @@ formation's shape in turns.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -123,6 +124,9 @@ class Path:
     _scalars: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] = field(
         init=False, repr=False, compare=False
     )  # leg headings, sigma at each waypoint, L_i: plain floats for the per-tick scalar geometry
+    _legs: tuple[tuple[float, float, float, float, float], ...] = field(init=False, repr=False, compare=False)
+    # (north, east of its start, direction north, east, length) of each leg, plain floats: the same
+    # arithmetic as the arrays, without numpy's per-call overhead on one point (the loop's every tick)
 
     def __post_init__(self) -> None:
         if len(self.waypoints_ne_m) < 2:
@@ -156,6 +160,11 @@ class Path:
             object.__setattr__(self, name, value)
         scalars = (tuple(map(float, heading)), tuple(map(float, self._sigma)), tuple(map(float, tangent)))
         object.__setattr__(self, "_scalars", scalars)
+        legs = tuple(
+            (float(w[i, 0]), float(w[i, 1]), float(dirs[i, 0]), float(dirs[i, 1]), float(lengths[i]))
+            for i in range(len(lengths))
+        )
+        object.__setattr__(self, "_legs", legs)
 
     @property
     def leg_headings_rad(self) -> tuple[float, ...]:
@@ -188,14 +197,16 @@ class Path:
 
     def point_at(self, sigma_m: float) -> tuple[float, float]:
         """The reference point on the rounded path at polyline arc length ``sigma_m`` (clamped to the path)."""
-        s = min(max(sigma_m, 0.0), self.length_m)
-        for i in range(1, len(self._w) - 1):  # inside a corner's stretch: on its arc
-            L = self._tangent[i]
-            if L > 0.0 and abs(s - self._sigma[i]) < L:
-                return self._arc_point(i, (s - (self._sigma[i] - L)) / (2.0 * L))
-        j = min(int(np.searchsorted(self._sigma, s, side="right")) - 1, self.n_legs - 1)
-        p = self._w[j] + (s - self._sigma[j]) * self._dirs[j]
-        return float(p[0]), float(p[1])
+        sigmas, tangents = self._scalars[1], self._scalars[2]
+        s = min(max(sigma_m, 0.0), sigmas[-1])
+        for i in range(1, len(sigmas) - 1):  # inside a corner's stretch: on its arc
+            L = tangents[i]
+            if L > 0.0 and abs(s - sigmas[i]) < L:
+                return self._arc_point(i, (s - (sigmas[i] - L)) / (2.0 * L))
+        j = min(bisect.bisect_right(sigmas, s) - 1, len(self._legs) - 1)
+        n, e, dn, de, _ = self._legs[j]
+        along = s - sigmas[j]
+        return n + along * dn, e + along * de
 
     def _arc_point(self, i: int, fraction: float) -> tuple[float, float]:
         """The point ``fraction`` of the way along corner i's arc (0: its start on leg i - 1)."""
@@ -233,6 +244,17 @@ class Path:
     def leg(self, i: int, along_m: float, t_s: float, speed_mps: float) -> LegReference:
         a, b = self.waypoints_ne_m[i], self.waypoints_ne_m[i + 1]
         return LegReference(start_ne_m=a, end_ne_m=b, along_m=along_m, t_s=t_s, speed_mps=speed_mps)
+
+    def project_sigma_m(self, x_m: float, y_m: float) -> float:
+        """:meth:`project`'s sigma for one point, in plain floats (the same arithmetic, a tenth of the time)."""
+        best_d, best = math.inf, 0.0
+        sigmas = self._scalars[1]
+        for j, (n, e, dn, de, length) in enumerate(self._legs):
+            t = min(max((x_m - n) * dn + (y_m - e) * de, 0.0), length)
+            d = math.hypot(x_m - (n + t * dn), y_m - (e + t * de))
+            if d < best_d:
+                best_d, best = d, sigmas[j] + t
+        return best
 
     def project(self, points_ne_m: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Nearest point of the polyline (sharp corners) to each point: (sigma m, signed distance m, heading rad).

@@ -409,8 +409,7 @@ def measured_progress_m(path: Path, x_m: float, y_m: float, along_offset_m: floa
     (as the slots are), so a trailing vehicle behind the first waypoint
     measures a negative progress instead of the start's 0.
     """
-    projected, _, _ = path.project([[x_m, y_m]])
-    sigma = float(projected[0])
+    sigma = path.project_sigma_m(x_m, y_m)
     if sigma <= 0.0:
         sigma = min(0.0, path.point_along_m(0, x_m, y_m))
     elif sigma >= path.length_m:
