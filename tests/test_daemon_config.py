@@ -13,8 +13,9 @@ from bridge.mavlink.signing import load_signing_key, passphrase_to_key
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "config" / "daemon").glob("*.toml"))
+SCENARIO = ROOT / "config" / "scenarios" / "paper-fig6.toml"
 
-MINIMAL = """\
+MINIMAL = f"""\
 vehicle_id = 2
 fleet = "bench"
 fleet_ids = [1, 2]
@@ -24,6 +25,9 @@ peer = "127.0.0.1:14602"
 
 [gcs]
 bind = "127.0.0.1:0"
+
+[mission]
+file = "{SCENARIO}"
 
 [log]
 directory = "log"
@@ -267,3 +271,40 @@ def test_the_config_is_frozen(tmp_path: Path) -> None:
     config: DaemonConfig = load_daemon_config(_write(tmp_path, MINIMAL))
     with pytest.raises(ValueError, match="frozen"):
         config.vehicle_id = 3  # type: ignore[misc]
+
+
+# ------------------------------------------------------------------ the mission section
+
+
+def test_the_mission_defaults_wait_for_the_ground_station(tmp_path: Path) -> None:
+    config = load_daemon_config(_write(tmp_path, MINIMAL))
+    assert config.mission_path == SCENARIO
+    assert (config.mission.epoch_utc, config.mission.autostart) == (None, False)
+
+
+def test_an_epoch_is_a_utc_date_time(tmp_path: Path) -> None:
+    body = MINIMAL.replace("[mission]\n", "[mission]\nepoch_utc = 2026-06-01T09:00:00Z\nautostart = true\n")
+    epoch = load_daemon_config(_write(tmp_path, body)).mission.epoch_utc
+    assert epoch is not None and epoch.isoformat() == "2026-06-01T09:00:00+00:00"
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        ("epoch_utc = 2026-06-01T09:00:00\n", r"\[mission\.epoch_utc\] Value error, expected a date-time with"),
+        ('epoch_utc = "2026-06-01T09:00:00Z"\n', r"\[mission\.epoch_utc\] Input should be a valid datetime"),
+        ("autostart = true\n", r"\[mission\] epoch_utc is required with autostart = true in a fleet of 2"),
+        ('file = "nowhere.toml"\n', r"\[mission\.file\] file not found: .*nowhere\.toml"),
+    ],
+)
+def test_a_bad_mission_section_is_named(tmp_path: Path, extra: str, match: str) -> None:
+    body = MINIMAL.replace(f'[mission]\nfile = "{SCENARIO}"\n', "[mission]\n" + extra)
+    if "file =" not in extra:
+        body = body.replace("[mission]\n", f'[mission]\nfile = "{SCENARIO}"\n')
+    with pytest.raises(ConfigError, match=rf"(?s)vehicle\.toml.*{match}"):
+        load_daemon_config(_write(tmp_path, body))
+
+
+def test_a_config_without_a_mission_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"(?s)\[mission\] Field required"):
+        load_daemon_config(_write(tmp_path, MINIMAL.replace(f'[mission]\nfile = "{SCENARIO}"\n', "")))

@@ -40,12 +40,23 @@ Example (``config/daemon/vehicle-1.toml`` is a complete one)::
     [acoustic.zenoh]
     config_file = "../zenoh/peer.json5"
     connect = ["tcp/127.0.0.1:7447"]
+    [mission]
+    file = "../scenarios/paper-fig6.toml"
+    epoch_utc = 2026-06-01T09:00:00Z
+    autostart = true
     [failsafe]
     geofence_lat_lon_deg = [[41.180, -8.710], [41.180, -8.690], [41.190, -8.690], [41.190, -8.710]]
     [log]
     directory = "/var/log/rasauv/vehicle-1"
     [state]
     directory = "/var/lib/rasauv/vehicle-1"
+
+``[mission]`` is :class:`MissionConfig`: the mission file (the scenario
+schema of ``config/scenarios/README.md``: origin, path, formation, surfacings,
+the vehicles' start poses), the mission epoch (UTC, the zero of mission time
+the fleet shares) and whether the mission starts on its own at the epoch or
+waits for the ground station (ARM, then MISSION_START).  A fleet that starts
+on its own needs the epoch: every vehicle must start at the same instant.
 
 The geofence is in latitude and longitude (degrees), not in metres from a
 mission origin: the origin comes with each mission (the ground station's
@@ -57,6 +68,7 @@ from __future__ import annotations
 
 import math
 import stat
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated
 
@@ -76,6 +88,7 @@ __all__ = [
     "DaemonConfig",
     "DirectoryConfig",
     "FailsafeConfig",
+    "MissionConfig",
     "RatesConfig",
     "load_daemon_config",
     "simple_polygon_problem",
@@ -176,6 +189,34 @@ class AcousticConfig(FileSection):
     """Sizes the TDMA slot's guard for the propagation delay."""
 
 
+class MissionConfig(FileSection):
+    """``[mission]``: what the vehicle flies, from when, and who starts it.
+
+    ``epoch_utc`` is a TOML date-time with its zone (``2026-06-01T09:00:00Z``): mission time
+    is UTC seconds since it on every vehicle of the fleet (the surfacings' ``at_s``, the
+    loiter's phase).  Left out, the epoch is the instant this vehicle's mission starts (and a
+    restarted daemon takes it from its snapshot).  ``autostart``: start at the epoch (at once
+    without one) without an operator; False: wait for the ground station to ARM and send
+    MISSION_START (as ArduSub waits to be armed), which with an epoch still in the future
+    starts the mission at the epoch.
+    """
+
+    file: Annotated[str, Field(min_length=1)]
+    """The mission: a scenario file (schema 1); the sea's sections (obstacles, current, expect) are ignored."""
+    epoch_utc: datetime | None = None
+    autostart: bool = False
+
+    @field_validator("epoch_utc")
+    @classmethod
+    def _with_its_zone(cls, value: datetime | None) -> datetime | None:
+        if value is not None and value.utcoffset() is None:
+            raise ValueError(
+                f"expected a date-time with its zone, e.g. {value.isoformat()}Z (UTC): a local time differs "
+                "from vehicle to vehicle"
+            )
+        return value
+
+
 class DirectoryConfig(FileSection):
     """``[log]`` or ``[state]``: a directory the daemon writes (created at start if absent)."""
 
@@ -199,6 +240,7 @@ class DaemonConfig(FileSection):
     acoustic: AcousticConfig = AcousticConfig()
     rates: RatesConfig = RatesConfig()
     failsafe: FailsafeConfig = FailsafeConfig()
+    mission: MissionConfig
     log: DirectoryConfig
     state: DirectoryConfig
     path: Path = Field(exclude=True)
@@ -243,6 +285,15 @@ class DaemonConfig(FileSection):
             )
         return value
 
+    @model_validator(mode="after")
+    def _a_fleet_starts_together(self) -> DaemonConfig:
+        if self.mission.autostart and self.mission.epoch_utc is None and len(self.fleet_ids) > 1:
+            raise ValueError(
+                f"[mission] epoch_utc is required with autostart = true in a fleet of {len(self.fleet_ids)} "
+                "vehicles: every vehicle starts the mission at that instant (e.g. epoch_utc = 2026-06-01T09:00:00Z)"
+            )
+        return self
+
     # ------------------------------------------------------------------ paths, resolved
 
     def resolve(self, text: str) -> Path:
@@ -257,6 +308,10 @@ class DaemonConfig(FileSection):
     @property
     def table_path(self) -> Path | None:
         return None if self.table_dir is None else self.resolve(self.table_dir)
+
+    @property
+    def mission_path(self) -> Path:
+        return self.resolve(self.mission.file)
 
     @property
     def log_dir(self) -> Path:
@@ -301,7 +356,7 @@ def load_daemon_config(path: Path | str) -> DaemonConfig:
 
 def _check_files(config: DaemonConfig) -> None:
     where = config.path
-    named = [("vehicle_file", config.vehicle_path)]
+    named = [("vehicle_file", config.vehicle_path), ("mission.file", config.mission_path)]
     if config.board.can is not None and config.board.can.dbc is not None:
         named.append(("board.can.dbc", config.resolve(config.board.can.dbc)))
     zenoh_file = config.acoustic.zenoh.config_file
