@@ -25,6 +25,7 @@ from bridge.mavlink.gcs import (
     TelemetryRates,
     VehicleStatus,
 )
+from bridge.mavlink.mission import MissionGeometry, waypoint_mission
 from bridge.mavlink.params import ParameterStore, ParamKind, ParamSpec
 from bridge.records import MissionMode
 from bridge.transport import DatagramTransport, UdpAddress, UdpTransport, memory_pair
@@ -411,6 +412,33 @@ def test_mission_start_armed_with_a_mission_is_accepted(pair: tuple[GroundStatio
         mavlink.MAV_RESULT_ACCEPTED,
         [MissionStartRequested()],
     )
+
+
+def test_a_loaded_mission_is_downloadable_and_startable(pair: tuple[GroundStationLink, Gcs, Clock]) -> None:
+    link, gcs, _ = pair
+    mission = waypoint_mission(link.geometry, ((0.0, 0.0), (700.0, 0.0)), (2.0, 2.0))
+    link.load_mission(mission)
+    assert command_result(pair, mavlink.MAV_CMD_MISSION_START, armed=True)[0] == mavlink.MAV_RESULT_ACCEPTED
+    gcs.send(mavlink.MAVLink_mission_request_list_message(VID, AUTONOMY_COMPONENT_ID, 0))
+    link.update(status())
+    assert [m.count for m in of(gcs.receive(), "MISSION_COUNT")] == [2]
+    gcs.send(mavlink.MAVLink_mission_request_int_message(VID, AUTONOMY_COMPONENT_ID, 1, 0))
+    link.update(status())
+    (item,) = of(gcs.receive(), "MISSION_ITEM_INT")
+    north, east, _ = pymap3d.geodetic2ned(item.x * 1e-7, item.y * 1e-7, 0.0, LAT0, LON0, 0.0)
+    assert (north, east, item.z) == pytest.approx((700.0, 0.0, -2.0), abs=0.02)
+    assert item.command == mavlink.MAV_CMD_NAV_WAYPOINT
+
+
+def test_a_waypoint_mission_is_what_its_upload_would_be() -> None:
+    geometry = MissionGeometry(LAT0, LON0)
+    mission = waypoint_mission(geometry, ((0.0, 0.0), (120.5, -40.25), (300.0, 10.0)))
+    flat = [c for point in mission.waypoints_ned_m for c in point]
+    assert flat == pytest.approx([0.0, 0.0, 120.5, -40.25, 300.0, 10.0], abs=0.02)
+    assert mission.depths_m == (0.0, 0.0, 0.0) and mission.loiter_ned_m is None
+    assert [i.seq for i in mission.items] == [0, 1, 2]
+    with pytest.raises(ValueError, match="3 waypoints but 1 depths"):
+        waypoint_mission(geometry, mission.waypoints_ned_m, (1.0,))
 
 
 def test_do_set_mode_to_an_operator_mode_is_requested(pair: tuple[GroundStationLink, Gcs, Clock]) -> None:

@@ -361,6 +361,17 @@ class GroundStationLink:
     def transport(self) -> DatagramTransport:
         return self._transport
 
+    def load_mission(self, mission: Mission | None) -> None:
+        """Hold ``mission`` as the stored one, without an event: one the vehicle had before this link.
+
+        Its mission file, or an upload it persisted before a restart
+        (:func:`bridge.mavlink.mission.waypoint_mission` builds one): from now on
+        a ground station downloads it and may start it, as if it had uploaded it.
+        None: no mission (MISSION_START is then denied).  An upload in progress
+        is left to finish (and then replaces this one).
+        """
+        self._missions.mission = mission
+
     def update(self, status: VehicleStatus) -> list[GcsEvent]:
         """Parse what arrived, answer it, send what is due; the events of this tick, oldest first."""
         now = self._clock()

@@ -64,6 +64,7 @@ __all__ = [
     "MissionProtocol",
     "MissionReplaced",
     "MissionRules",
+    "waypoint_mission",
 ]
 
 MavMessage: TypeAlias = Any  # pymavlink is untyped
@@ -201,6 +202,38 @@ def _check_params(item: MissionItem) -> int | None:
         if not ok:
             return int(error)
     return None
+
+
+def waypoint_mission(
+    geometry: MissionGeometry, waypoints_ned_m: tuple[tuple[float, float], ...], depths_m: tuple[float, ...] = ()
+) -> Mission:
+    """A mission of plain waypoints (north, east m from the origin of ``geometry``), as an upload of them would be.
+
+    What a vehicle holds before any upload (its mission file, or an upload it
+    persisted before a restart), so that a ground station can download it and
+    start it.  Items are ``MAV_CMD_NAV_WAYPOINT`` in
+    ``MAV_FRAME_GLOBAL_RELATIVE_ALT_INT``, z = -depth (``depths_m``: one per
+    waypoint, m positive down; none: at the surface).  The waypoints are the
+    items' converted back, so they are within a centimetre of those given
+    (the items carry degrees x 1e7).
+    """
+    if depths_m and len(depths_m) != len(waypoints_ned_m):
+        raise ValueError(f"waypoint_mission: {len(waypoints_ned_m)} waypoints but {len(depths_m)} depths")
+    depths = depths_m or (0.0,) * len(waypoints_ned_m)
+    items = []
+    for seq, ((north, east), depth) in enumerate(zip(waypoints_ned_m, depths, strict=True)):
+        lat, lon = geometry.to_geodetic(north, east)
+        frame = int(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        x, y = round(lat * 1e7), round(lon * 1e7)
+        items.append(MissionItem(seq, frame, int(_WAYPOINT), 0, 1, 0.0, 0.0, 0.0, math.nan, x, y, -float(depth)))
+    return Mission(
+        items=tuple(items),
+        waypoints_ned_m=tuple(geometry.to_ned(i.lat_deg, i.lon_deg) for i in items),
+        depths_m=tuple(float(d) for d in depths),
+        loiter_ned_m=None,
+        loiter_depth_m=None,
+        loiter_radius_m=None,
+    )
 
 
 class MissionProtocol:
