@@ -679,3 +679,44 @@ class VehicleLoop:
                 health,
             )
         )
+
+    # ------------------------------------------------------------ for the daemon: the operator, a restart
+
+    def raise_event(self, event: MissionEvent, t_s: float) -> None:
+        """Act now on an event from outside the loop: the operator's (the ground station), a daemon's failsafe."""
+        self._t = t_s
+        self._raise(event, t_s)
+
+    def resume_point(self) -> tuple[int, tuple[tuple[float, int], ...]]:
+        """(the path leg tracked, the scheduled surfacings not yet taken up): what a restart needs besides the
+        public state (mission, formation, progress, obstacle map)."""
+        return self._leg, tuple(self._surfacings)
+
+    def resume(
+        self,
+        t_s: float,
+        mission: VehicleMission,
+        progress_m: float,
+        leg_index: int,
+        surfacings: Sequence[tuple[float, int]],
+    ) -> None:
+        """Carry on, from ``t_s``, a mission this vehicle flew before a restart, instead of starting one.
+
+        The caller restores what is public (the EKF, the formation, the obstacle map); this sets what only
+        the loop holds: the mission started (no START is raised), the automaton and coordinator, the
+        virtual point at ``progress_m`` (the neighbours' reports pull it back in line), the leg, the
+        surfacings still due, whether the virtual point runs (as the mode's entry left it), and no start
+        ramp (the fleet is under way).
+        """
+        self._t = t_s
+        self._started = True
+        self.mission = mission
+        self.progress = ProgressState(t_s, progress_m, 0.0)
+        self._leg = leg_index
+        self._surfacings = sorted(surfacings)
+        self._running = self.mode in _PATH_MODES or self.mode is MissionMode.D or self._assembling()
+        self._running_since = t_s - self.setup.start_ramp_s
+        after = (self.mode, self.mission.automaton.pattern)
+        self.mode_changes.append((t_s, *after))
+        if self.log is not None:
+            self.log.log_mode(t_s, after[0], after[1].name.lower(), self.mission.coordinator.highest_seq)
