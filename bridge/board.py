@@ -55,7 +55,9 @@ WireName = Literal["mavlink", "can"]
 class BoardWire(Protocol):
     """The autonomy's side of one wire to the board."""
 
-    counters: Counter[str]
+    @property
+    def counters(self) -> Counter[str]:
+        """``rx.<message>``, ``tx.<message>``, ``drop.<cause>`` (read-only: a composed link sums its wires')."""
 
     def poll(self) -> list[SensorFrame]:
         """Every valid frame received since the last call, oldest first; never raises, never blocks."""
