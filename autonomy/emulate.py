@@ -259,6 +259,24 @@ def run_realtime(
     return ticks
 
 
+def _announcing(process: EmulatedProcess, announce: Callable[[str], None]) -> Callable[[float], None]:
+    """``process.step`` that also tells ``announce`` what an operator watches the board for: depth-state
+    changes (a surface or dive request taken) and the board's command timeout holding the safe state."""
+    board = process.board
+    last = [board.emulator.depth_state, board.timed_out]
+
+    def step(t_s: float) -> None:
+        process.step(t_s)
+        depth, timed_out = board.emulator.depth_state, board.timed_out
+        if depth is not last[0]:
+            announce(f"depth {depth.name} at {t_s:.1f} s")
+        if timed_out != last[1]:
+            announce(f"command timeout at {t_s:.1f} s: thrust 0, rudder neutral" if timed_out else "commanded again")
+        last[:] = [depth, timed_out]
+
+    return step
+
+
 def serve(
     config_path: Path | str, duration_s: float | None = None, announce: Callable[[str], None] = lambda line: None
 ) -> int:
@@ -282,7 +300,7 @@ def serve(
     previous = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         return run_realtime(
-            process.step,
+            _announcing(process, lambda line: announce(f"vehicle {config.vehicle_id}: {line}")),
             process.board.emulator.config.dt_s,
             clock,
             time.sleep,
