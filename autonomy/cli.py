@@ -767,6 +767,30 @@ def _add_emulate_parser(sub: _Subparsers) -> None:
     em.set_defaults(func=_cmd_emulate)
 
 
+def _cmd_daemon(args: argparse.Namespace) -> int:
+    if args.check:
+        from autonomy.daemon.check import check_daemon
+
+        return check_daemon(args.config, out=lambda line: print(line, flush=True))
+    from autonomy.daemon.run import run_daemon
+
+    return run_daemon(args.config)
+
+
+def _add_daemon_parser(sub: _Subparsers) -> None:
+    d = sub.add_parser(
+        "daemon",
+        help="one vehicle's autonomy in real time: board, acoustic link, ground station, flight log (systemd)",
+    )
+    d.add_argument("--config", required=True, help="daemon config (TOML; see config/daemon/ and DESIGN)")
+    d.add_argument(
+        "--check",
+        action="store_true",
+        help="check the config, tables, vehicle and mission files and the links' addresses, one line each; exit 0 or 2",
+    )
+    d.set_defaults(func=_cmd_daemon)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rasauv",
@@ -783,6 +807,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_bench_parsers(sub)
     _add_tables_parsers(sub)
     _add_emulate_parser(sub)
+    _add_daemon_parser(sub)
     _add_log_parsers(sub)
     _add_sim_parser(sub)
     return p
