@@ -600,3 +600,20 @@ def test_a_damaged_snapshot_is_reported_and_the_daemon_starts_fresh(
         assert daemon.stop() == 0
     finally:
         notify.close()
+
+
+def test_the_shipped_emulators_answer_the_shipped_daemons() -> None:
+    """config/emulate/vehicle-N.toml binds the board port config/daemon/vehicle-N.toml talks to: a loopback fleet."""
+    from autonomy.daemon.config import load_daemon_config
+    from autonomy.emulate import load_emulate_config
+
+    gcs_ports = set()
+    for n in (1, 2, 3):
+        emulate, _ = load_emulate_config(ROOT / "config" / "emulate" / f"vehicle-{n}.toml")
+        daemon = load_daemon_config(ROOT / "config" / "daemon" / f"vehicle-{n}.toml")
+        assert emulate.vehicle_id == daemon.vehicle_id == n
+        assert emulate.board.mavlink is not None and daemon.board.mavlink is not None
+        assert emulate.board.mavlink.bind == daemon.board.mavlink.peer
+        assert emulate.gcs is not None
+        gcs_ports |= {emulate.gcs.bind, daemon.gcs.bind}
+    assert len(gcs_ports) == 6
