@@ -554,6 +554,18 @@ def _add_bench_parsers(sub: _Subparsers) -> None:
     bl.add_argument("--quick", action="store_true", help="5 simulated minutes and one kill: a smoke test")
     _add_json_file(bl)
     bl.set_defaults(func=_cmd_bench_logging)
+    bd = bsub.add_parser(
+        "daemon", help="one daemon flying a mission against an emulator in real time: CPU share of a core, memory"
+    )
+    bd.add_argument("--quick", action="store_true", help="10 s measured instead of 40 s: a smoke test")
+    bd.add_argument(
+        "--duration",
+        type=_number_in(5.0, 3600.0, "s"),
+        help="seconds of wall time measured, 5 to 3600 (default 40; 10 with --quick)",
+    )
+    bd.add_argument("--profile", action="store_true", help="run the daemon under cProfile and list its hot spots")
+    _add_json_file(bd)
+    bd.set_defaults(func=_cmd_bench_daemon)
     bp = bsub.add_parser("profile", help="where one simulated vehicle-second goes, by component (cProfile)")
     bp.add_argument("scenario", nargs="?", help="scenario file (default: the paper's)")
     bp.add_argument(
@@ -641,6 +653,29 @@ def _cmd_bench_profile(args: argparse.Namespace) -> int:
         f"({r.profiled_wall_s:.1f} s wall); time per simulated vehicle-second",
         data["components"],
     )
+    return 0
+
+
+def _cmd_bench_daemon(args: argparse.Namespace) -> int:
+    from autonomy.bench.daemon import TARGET_PERCENT, run_daemon_bench
+
+    duration = args.duration if args.duration is not None else (10.0 if args.quick else 40.0)
+    print(
+        f"flying the paper's mission: one emulator and one daemon on loopback, {duration:g} s measured",
+        file=sys.stderr,
+        flush=True,
+    )
+    r = run_daemon_bench(duration_s=duration, warmup_s=2.0 if args.quick else 5.0, profile=args.profile)
+    data = r.as_dict()
+    _write_json(args.json_file, data)
+    judged = {"cpu_percent_of_core": [f"<= {TARGET_PERCENT:g}", _cell(r.meets_target)]}
+    figures = _without(data, "hot_spots", "target_percent", "meets_target", "profiled")
+    figures["modes"] = " ".join(r.modes)
+    note = " under cProfile (inflated)" if r.profiled else ""
+    _print_figures(f"rasauv daemon at {r.estimator_hz:g} Hz{note}: one process's CPU and memory", figures, judged, "")
+    if r.hot_spots:
+        print()
+        _print_rows("where a tick goes (cProfile: compare the shares, not the times)", r.hot_spots)
     return 0
 
 
