@@ -260,6 +260,11 @@ def _board_rx(board: BoardLink) -> int:
     return sum(n for key, n in board.counters.items() if key.startswith("rx."))
 
 
+def _ne(north_m: float, east_m: float) -> str:
+    """``N 12 m E -3 m`` (whole metres, no ``-0``)."""
+    return f"N {round(north_m)} m E {round(east_m)} m"
+
+
 def _ground_velocity_ne(est: Estimate) -> tuple[float, float]:
     c, s = math.cos(est.psi_rad), math.sin(est.psi_rad)
     return (
@@ -570,7 +575,7 @@ class VehicleDaemon:
             self._failsafe_done.discard("board")
         est = tick.estimate
         if self._fence is not None and not inside_polygon((est.x_m, est.y_m), self._fence):
-            why = f"left the geofence at N {est.x_m:.0f} m E {est.y_m:.0f} m"
+            why = f"left the geofence at {_ne(est.x_m, est.y_m)}"
             self._failsafe("geofence", loop, MissionEvent.FAULT, t, why)
         if t - self._mission_start_s >= failsafe.mission_max_s:
             why = f"mission over {failsafe.mission_max_s:g} s"
@@ -632,7 +637,8 @@ class VehicleDaemon:
 
     # -------------------------------------------------------------- the ground station
 
-    def _vehicle_status(self, t: float) -> VehicleStatus:
+    def vehicle_status(self, t: float) -> VehicleStatus:
+        """What the ground station is told at mission time ``t``: the estimate, the mode, armed, health."""
         if self.loop is not None and self.last_tick is not None:
             est, health, mode = self.last_tick.estimate, self.last_tick.health, self.last_tick.mode
             seq = self.loop.resume_point()[0] + 1
@@ -668,7 +674,7 @@ class VehicleDaemon:
         )
 
     def _ground_station(self, t: float) -> None:
-        for event in self.gcs.update(self._vehicle_status(t)):
+        for event in self.gcs.update(self.vehicle_status(t)):
             self._take(event, t)
 
     def _take(self, event: GcsEvent, t: float) -> None:
@@ -783,13 +789,13 @@ class VehicleDaemon:
         if self.loop is None or self.last_tick is None:
             est = self._pre_ekf.estimate()
             why = self._may_start(self.clock())
-            return f"IDLE: {why}; at N {est.x_m:.0f} m E {est.y_m:.0f} m, estimator {self._pre_ekf.health()}"
+            return f"IDLE: {why}; at {_ne(est.x_m, est.y_m)}, estimator {self._pre_ekf.health()}"
         tick = self.last_tick
         est = tick.estimate
         lat, lon = self.gcs.geometry.to_geodetic(est.x_m, est.y_m)
         return (
-            f"{tick.mode.name} {tick.pattern.name.lower()} progress {tick.sigma_m:.0f} m; at {lat:.5f}, {lon:.5f} "
-            f"(N {est.x_m:.0f} m E {est.y_m:.0f} m, sigma {est.position_std_m:.1f} m); estimator {tick.health}; "
+            f"{tick.mode.name} {tick.pattern.name.lower()} progress {round(tick.sigma_m)} m; at {lat:.5f}, {lon:.5f} "
+            f"({_ne(est.x_m, est.y_m)}, sigma {est.position_std_m:.1f} m); estimator {tick.health}; "
             f"{self.stats.overruns} overruns"
         )
 
