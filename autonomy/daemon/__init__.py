@@ -9,6 +9,15 @@ What ``rasauv daemon`` (run by ``deploy/systemd/rasauv@.service``) builds on:
 - :mod:`autonomy.daemon.state`: the mission snapshot written atomically
   to the state directory, so a restarted daemon can resume.
 
+and the daemon itself (imported where used: they pull in the whole loop):
+
+- :mod:`autonomy.daemon.run`: ``rasauv daemon``, the loop on the real clock
+  with the real wires, start, stop, failsafes;
+- :mod:`autonomy.daemon.check`: ``rasauv daemon --check``;
+- :mod:`autonomy.daemon.mission`: the mission file against the config, an
+  uploaded path kept over restarts;
+- :mod:`autonomy.daemon.resume`: a loop's snapshot, and a loop rebuilt from one.
+
 The loop itself is :class:`autonomy.vehicle.VehicleLoop`; the daemon only
 gives it a real clock and real transports.
 """
