@@ -679,7 +679,7 @@ class VehicleDaemon:
 
     def _take(self, event: GcsEvent, t: float) -> None:
         name = type(event).__name__
-        self.log.log_gcs_command(max(t, 0.0), "gcs", name, _event_parameters(event))
+        self.log.log_gcs_command(self._log_t(), "gcs", name, _event_parameters(event))
         if isinstance(event, ArmChanged):
             self._on_arm(event.armed, t)
         elif isinstance(event, MissionStartRequested):
@@ -814,8 +814,13 @@ class VehicleDaemon:
             parts.append(f"acoustic {modem['tx.frame']} frames out, {modem['rx.frame']} in, {dropped} dropped")
         return "; ".join(parts) or "no links"
 
+    def _log_t(self) -> float:
+        """The flight log's time now: mission time, 0 before the epoch (and before it is known: the log's
+        times are the mission's, and a mission starting later must not put its first seconds before them)."""
+        return max(self.clock(), 0.0) if self.clock.epoch_utc_s is not None else 0.0
+
     def _event(self, level: LogLevel, text: str) -> None:
-        self.log.log_event(max(self.clock(), 0.0), level, text)
+        self.log.log_event(self._log_t(), level, text)
 
     # -------------------------------------------------------------- the stop
 
