@@ -119,11 +119,11 @@ directory = "state"
     daemon = VehicleDaemon(
         config, say=lines.append, environ={}, wall_s=lambda: epoch - 1.0 + t[0], monotonic_s=lambda: 500.0 + t[0]
     )
-    h = Harness(daemon, emulated, gcs, lines, commands, t)
+    h = Harness(daemon, emulated, gcs, lines, commands, t, board_alive=not extra.startswith("# silent board"))
     try:
         daemon.open()
         h.run(2.0)  # the board is heard, the epoch passes: the mission starts
-        assert daemon.loop is not None, lines
+        assert (daemon.loop is not None) == h.board_alive, lines
         yield h
     finally:
         daemon.shutdown("end of test")
@@ -203,6 +203,15 @@ def test_a_silent_board_is_a_fault(harness: Harness) -> None:
     assert harness.mode() is MissionMode.LOITER  # 2 s of silence are allowed
     harness.run(1.0)
     assert harness.mode() is MissionMode.ABORT and harness.said("failsafe: no frame from the board for 2 s")
+
+
+@pytest.mark.parametrize("harness", ["# silent board\n"], indirect=True)
+def test_the_mission_waits_for_the_board(harness: Harness) -> None:
+    assert harness.daemon.loop is None and harness.said("ready: IDLE: waiting for the board")
+    assert not harness.said("board heard")
+    harness.board_alive = True
+    harness.run(0.2)
+    assert harness.daemon.loop is not None and harness.said("board heard") and harness.said("mission started")
 
 
 @pytest.mark.parametrize(

@@ -304,7 +304,7 @@ class VehicleDaemon:
         self._start_wanted = config.mission.autostart
         self._mission_start_s = 0.0
         self._mode_changes_seen = 0
-        self._last_board_rx = -1
+        self._last_board_rx = 0
         self._board_heard_mono: float | None = None
         self._opened_mono = monotonic_s()
         self._next_heartbeat = 0.0
