@@ -394,6 +394,15 @@ def test_a_config_error_exits_2_naming_the_key(tmp_path: Path, capsys: pytest.Ca
     assert re.search(r"(?s)vehicle-1\.toml.*\[failsafe\.board_silence_s\] unknown key", capsys.readouterr().err)
 
 
+def test_a_port_taken_at_the_start_exits_2_naming_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ports = Ports()
+    path = daemon_config(tmp_path, ports, mission_file(tmp_path))
+    with _taken_udp(ports.gcs):
+        assert main(["daemon", "--config", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"rasauv: error: .*vehicle-1\.toml: \[gcs\] udp transport: cannot bind 127\.0\.0\.1:\d+", err), err
+
+
 # ------------------------------------------------------------------ the daemon in real time
 
 

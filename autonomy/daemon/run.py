@@ -56,6 +56,7 @@ stderr (the journal); the systemd STATUS line says mode, position and health.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -63,7 +64,7 @@ import sys
 import time
 import traceback
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -260,6 +261,15 @@ def _board_rx(board: BoardLink) -> int:
     return sum(n for key, n in board.counters.items() if key.startswith("rx."))
 
 
+@contextlib.contextmanager
+def _naming(config: DaemonConfig, section: str) -> Iterator[None]:
+    """A link that cannot open names the config file and its section (a port taken, a bus missing)."""
+    try:
+        yield
+    except ConfigError as exc:
+        raise ConfigError(f"{config.path}: [{section}] {exc}") from None
+
+
 def _ne(north_m: float, east_m: float) -> str:
     """``N 12 m E -3 m`` (whole metres, no ``-0``)."""
     return f"N {round(north_m)} m E {round(east_m)} m"
@@ -387,20 +397,23 @@ class VehicleDaemon:
     def _open_links(self) -> None:
         config = self.config
         limits = actuator_limits(self.params.coefficients)
-        self.board = open_board_link(config.board_link(), self.id, limits, self.clock)
+        with _naming(config, "board"):
+            self.board = open_board_link(config.board_link(), self.id, limits, self.clock)
         self._opened.append(self.board.close)
-        self.gcs = GroundStationLink.from_config(
-            config.gcs_link(),
-            vehicle_id=self.id,
-            origin_lat_deg=self.mission.origin_lat_deg,
-            origin_lon_deg=self.mission.origin_lon_deg,
-            params=self.parameters,
-            clock=self._mono,
-            wall_clock_s=self._wall,
-        )
+        with _naming(config, "gcs"):
+            self.gcs = GroundStationLink.from_config(
+                config.gcs_link(),
+                vehicle_id=self.id,
+                origin_lat_deg=self.mission.origin_lat_deg,
+                origin_lon_deg=self.mission.origin_lon_deg,
+                params=self.parameters,
+                clock=self._mono,
+                wall_clock_s=self._wall,
+            )
         self._opened.append(self.gcs.close)
         self.gcs.load_mission(waypoint_mission(self.gcs.geometry, self.mission.waypoints_ne_m, self.mission.depths_m))
-        session = open_zenoh_session(config.zenoh_link())
+        with _naming(config, "acoustic.zenoh"):
+            session = open_zenoh_session(config.zenoh_link())
         self.acoustic = ZenohAcousticTransport(session, config.fleet, self.id, owns_session=True)
         self._opened.append(self.acoustic.close)
         self._parts.add("links")
