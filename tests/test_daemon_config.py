@@ -28,6 +28,7 @@ bind = "127.0.0.1:0"
 
 [mission]
 file = "{SCENARIO}"
+epoch_utc = 2026-06-01T09:00:00Z
 
 [log]
 directory = "log"
@@ -276,16 +277,17 @@ def test_the_config_is_frozen(tmp_path: Path) -> None:
 # ------------------------------------------------------------------ the mission section
 
 
-def test_the_mission_defaults_wait_for_the_ground_station(tmp_path: Path) -> None:
+def test_the_mission_waits_for_the_ground_station_by_default(tmp_path: Path) -> None:
     config = load_daemon_config(_write(tmp_path, MINIMAL))
-    assert config.mission_path == SCENARIO
-    assert (config.mission.epoch_utc, config.mission.autostart) == (None, False)
-
-
-def test_an_epoch_is_a_utc_date_time(tmp_path: Path) -> None:
-    body = MINIMAL.replace("[mission]\n", "[mission]\nepoch_utc = 2026-06-01T09:00:00Z\nautostart = true\n")
-    epoch = load_daemon_config(_write(tmp_path, body)).mission.epoch_utc
+    assert config.mission_path == SCENARIO and not config.mission.autostart
+    epoch = config.mission.epoch_utc
     assert epoch is not None and epoch.isoformat() == "2026-06-01T09:00:00+00:00"
+
+
+def test_a_lone_vehicle_needs_no_epoch(tmp_path: Path) -> None:
+    body = MINIMAL.replace("vehicle_id = 2", "vehicle_id = 1").replace("fleet_ids = [1, 2]", "fleet_ids = [1]")
+    config = load_daemon_config(_write(tmp_path, body.replace("epoch_utc = 2026-06-01T09:00:00Z\n", "")))
+    assert config.mission.epoch_utc is None
 
 
 @pytest.mark.parametrize(
@@ -293,12 +295,12 @@ def test_an_epoch_is_a_utc_date_time(tmp_path: Path) -> None:
     [
         ("epoch_utc = 2026-06-01T09:00:00\n", r"\[mission\.epoch_utc\] Value error, expected a date-time with"),
         ('epoch_utc = "2026-06-01T09:00:00Z"\n', r"\[mission\.epoch_utc\] Input should be a valid datetime"),
-        ("autostart = true\n", r"\[mission\] epoch_utc is required with autostart = true in a fleet of 2"),
-        ('file = "nowhere.toml"\n', r"\[mission\.file\] file not found: .*nowhere\.toml"),
+        ("autostart = true\n", r"\[mission\] epoch_utc is required in a fleet of 2 vehicles"),
+        ('file = "nowhere.toml"\nepoch_utc = 2026-06-01T09:00:00Z\n', r"\[mission\.file\] file not found: .*nowhere"),
     ],
 )
 def test_a_bad_mission_section_is_named(tmp_path: Path, extra: str, match: str) -> None:
-    body = MINIMAL.replace(f'[mission]\nfile = "{SCENARIO}"\n', "[mission]\n" + extra)
+    body = MINIMAL.replace(f'[mission]\nfile = "{SCENARIO}"\nepoch_utc = 2026-06-01T09:00:00Z\n', "[mission]\n" + extra)
     if "file =" not in extra:
         body = body.replace("[mission]\n", f'[mission]\nfile = "{SCENARIO}"\n')
     with pytest.raises(ConfigError, match=rf"(?s)vehicle\.toml.*{match}"):
@@ -307,4 +309,5 @@ def test_a_bad_mission_section_is_named(tmp_path: Path, extra: str, match: str) 
 
 def test_a_config_without_a_mission_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"(?s)\[mission\] Field required"):
-        load_daemon_config(_write(tmp_path, MINIMAL.replace(f'[mission]\nfile = "{SCENARIO}"\n', "")))
+        block = f'[mission]\nfile = "{SCENARIO}"\nepoch_utc = 2026-06-01T09:00:00Z\n'
+        load_daemon_config(_write(tmp_path, MINIMAL.replace(block, "")))

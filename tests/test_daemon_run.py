@@ -25,6 +25,7 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +48,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "config" / "scenarios" / "paper-fig6.toml"
 FLEET = "daemontest"
 # A fast acoustic link for the test (slot 0.92 s, cycle 2.8 s): at 80 bps a NAV goes out every 14 s.
+EPOCH = datetime.now(UTC).replace(hour=0, minute=0, second=0, microsecond=0).isoformat().replace("+00:00", "Z")
+"""The fleet's epoch: this UTC day's midnight, so mission time is the seconds since."""
 UPLOADED_PATH = [(0.0, 0.0), (500.0, 0.0)]
 COMMS = "[comms]\nbitrate_bps = 800.0\nframe_bytes = 32\nmax_range_m = 150.0\nloss_probability = 0.0\n"
 
@@ -103,6 +106,7 @@ listen = ["tcp/127.0.0.1:{ports.zenoh}"]
 
 [mission]
 file = "{mission}"
+epoch_utc = {EPOCH}
 {mission_extra}
 [log]
 directory = "log"

@@ -55,8 +55,8 @@ Example (``config/daemon/vehicle-1.toml`` is a complete one)::
 schema of ``config/scenarios/README.md``: origin, path, formation, surfacings,
 the vehicles' start poses), the mission epoch (UTC, the zero of mission time
 the fleet shares) and whether the mission starts on its own at the epoch or
-waits for the ground station (ARM, then MISSION_START).  A fleet that starts
-on its own needs the epoch: every vehicle must start at the same instant.
+waits for the ground station (ARM, then MISSION_START).  A fleet needs the
+epoch: the times its vehicles exchange are mission times.
 
 The geofence is in latitude and longitude (degrees), not in metres from a
 mission origin: the origin comes with each mission (the ground station's
@@ -193,12 +193,13 @@ class MissionConfig(FileSection):
     """``[mission]``: what the vehicle flies, from when, and who starts it.
 
     ``epoch_utc`` is a TOML date-time with its zone (``2026-06-01T09:00:00Z``): mission time
-    is UTC seconds since it on every vehicle of the fleet (the surfacings' ``at_s``, the
-    loiter's phase).  Left out, the epoch is the instant this vehicle's mission starts (and a
-    restarted daemon takes it from its snapshot).  ``autostart``: start at the epoch (at once
-    without one) without an operator; False: wait for the ground station to ARM and send
-    MISSION_START (as ArduSub waits to be armed), which with an epoch still in the future
-    starts the mission at the epoch.
+    is UTC seconds since it on every vehicle of the fleet (the NAV frames' times, the
+    surfacings' ``at_s``, the loiter's phase), so a fleet of more than one vehicle must set it,
+    the same on every vehicle.  A lone vehicle may leave it out: its epoch is then the instant
+    its mission starts (and a restarted daemon takes it from its snapshot).  ``autostart``:
+    start at the epoch (at once without one) without an operator; False: wait for the ground
+    station to ARM and send MISSION_START (as ArduSub waits to be armed), which with an epoch
+    still in the future starts the mission at the epoch.
     """
 
     file: Annotated[str, Field(min_length=1)]
@@ -286,11 +287,12 @@ class DaemonConfig(FileSection):
         return value
 
     @model_validator(mode="after")
-    def _a_fleet_starts_together(self) -> DaemonConfig:
-        if self.mission.autostart and self.mission.epoch_utc is None and len(self.fleet_ids) > 1:
+    def _a_fleet_shares_its_clock(self) -> DaemonConfig:
+        if self.mission.epoch_utc is None and len(self.fleet_ids) > 1:
             raise ValueError(
-                f"[mission] epoch_utc is required with autostart = true in a fleet of {len(self.fleet_ids)} "
-                "vehicles: every vehicle starts the mission at that instant (e.g. epoch_utc = 2026-06-01T09:00:00Z)"
+                f"[mission] epoch_utc is required in a fleet of {len(self.fleet_ids)} vehicles: their NAV times, "
+                "surfacings and loiter phase are mission times, the same clock on every vehicle only with the same "
+                "epoch (e.g. epoch_utc = 2026-06-01T09:00:00Z, the mission's planned start)"
             )
         return self
 

@@ -16,10 +16,11 @@ made up twice).
 Time.  Mission time is UTC (``time.time()``: GPS-disciplined on a vehicle)
 less the mission epoch (``[mission] epoch_utc``), the same on every vehicle;
 it is the loop's clock and the flight log's time, and never goes back within
-a run (a clock stepped back holds it).  Without a configured epoch the epoch
-is the instant the mission starts here (and a restart takes it from the
+a run (a clock stepped back holds it).  A fleet must configure the epoch (the
+times its vehicles exchange are mission times); a lone vehicle without one
+takes the instant its mission starts (and a restart takes it from the
 snapshot).  The TDMA slots are counted from the Unix epoch, not the mission's,
-so vehicles agree on them whatever their mission epochs.
+so the slots do not depend on the epoch at all.
 
 Start.  The daemon is READY once its tables are loaded and its links open;
 it then holds the safe state (zero thrust, fins neutral, sent every tick so
