@@ -13,8 +13,9 @@ from bridge.mavlink.signing import load_signing_key, passphrase_to_key
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "config" / "daemon").glob("*.toml"))
+SCENARIO = ROOT / "config" / "scenarios" / "paper-fig6.toml"
 
-MINIMAL = """\
+MINIMAL = f"""\
 vehicle_id = 2
 fleet = "bench"
 fleet_ids = [1, 2]
@@ -24,6 +25,10 @@ peer = "127.0.0.1:14602"
 
 [gcs]
 bind = "127.0.0.1:0"
+
+[mission]
+file = "{SCENARIO}"
+epoch_utc = 2026-06-01T09:00:00Z
 
 [log]
 directory = "log"
@@ -278,3 +283,42 @@ def test_the_failsafe_section_gives_the_vehicle_loop_its_limits_with_the_same_de
     fence = fenced.limits(41.18, -8.71).geofence_ne_m
     assert fence is not None and fence[0] == pytest.approx((0.0, 0.0), abs=1e-6)
     assert fence[1][0] == pytest.approx(1112.0, rel=0.01)  # 0.01 deg of latitude north
+
+
+# ------------------------------------------------------------------ the mission section
+
+
+def test_the_mission_waits_for_the_ground_station_by_default(tmp_path: Path) -> None:
+    config = load_daemon_config(_write(tmp_path, MINIMAL))
+    assert config.mission_path == SCENARIO and not config.mission.autostart
+    epoch = config.mission.epoch_utc
+    assert epoch is not None and epoch.isoformat() == "2026-06-01T09:00:00+00:00"
+
+
+def test_a_lone_vehicle_needs_no_epoch(tmp_path: Path) -> None:
+    body = MINIMAL.replace("vehicle_id = 2", "vehicle_id = 1").replace("fleet_ids = [1, 2]", "fleet_ids = [1]")
+    config = load_daemon_config(_write(tmp_path, body.replace("epoch_utc = 2026-06-01T09:00:00Z\n", "")))
+    assert config.mission.epoch_utc is None
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        ("epoch_utc = 2026-06-01T09:00:00\n", r"\[mission\.epoch_utc\] Value error, expected a date-time with"),
+        ('epoch_utc = "2026-06-01T09:00:00Z"\n', r"\[mission\.epoch_utc\] Input should be a valid datetime"),
+        ("autostart = true\n", r"\[mission\] epoch_utc is required in a fleet of 2 vehicles"),
+        ('file = "nowhere.toml"\nepoch_utc = 2026-06-01T09:00:00Z\n', r"\[mission\.file\] file not found: .*nowhere"),
+    ],
+)
+def test_a_bad_mission_section_is_named(tmp_path: Path, extra: str, match: str) -> None:
+    body = MINIMAL.replace(f'[mission]\nfile = "{SCENARIO}"\nepoch_utc = 2026-06-01T09:00:00Z\n', "[mission]\n" + extra)
+    if "file =" not in extra:
+        body = body.replace("[mission]\n", f'[mission]\nfile = "{SCENARIO}"\n')
+    with pytest.raises(ConfigError, match=rf"(?s)vehicle\.toml.*{match}"):
+        load_daemon_config(_write(tmp_path, body))
+
+
+def test_a_config_without_a_mission_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"(?s)\[mission\] Field required"):
+        block = f'[mission]\nfile = "{SCENARIO}"\nepoch_utc = 2026-06-01T09:00:00Z\n'
+        load_daemon_config(_write(tmp_path, MINIMAL.replace(block, "")))

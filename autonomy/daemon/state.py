@@ -114,6 +114,8 @@ class MissionSnapshot:
     armed: bool = False
     surfacings: tuple[tuple[float, int], ...] = ()
     obstacles: tuple[MappedObstacle, ...] = ()
+    started_t_s: float | None = None
+    """When the mission started, on the mission clock (the mission-time failsafe counts from it)."""
     schema_version: int = SNAPSHOT_SCHEMA_VERSION
 
 
@@ -153,6 +155,7 @@ class _SnapshotFile(BaseModel):
     armed: bool
     surfacings: tuple[tuple[NonNegative, VehicleId], ...]
     obstacles: tuple[MappedObstacle, ...]
+    started_t_s: Finite | None = None
 
     @field_validator("mode", "resume")
     @classmethod
@@ -206,6 +209,7 @@ class _SnapshotFile(BaseModel):
             armed=self.armed,
             surfacings=self.surfacings,
             obstacles=self.obstacles,
+            started_t_s=self.started_t_s,
             schema_version=self.schema_version,
         )
 
@@ -241,6 +245,7 @@ def snapshot_record(snap: MissionSnapshot) -> dict[str, Any]:
         "armed": snap.armed,
         "surfacings": [[float(t), int(v)] for t, v in snap.surfacings],
         "obstacles": [_obstacle_record(o) for o in snap.obstacles],
+        "started_t_s": snap.started_t_s,
     }
 
 

@@ -138,32 +138,47 @@ def persisted_s(t_s: float, since_s: float | None) -> float:
     return 0.0 if since_s is None else t_s - since_s
 
 
-def inside_polygon(point_ne_m: tuple[float, float], polygon_ne_m: Sequence[tuple[float, float]]) -> bool:
-    """Even-odd rule: whether the point lies inside the simple polygon (a vertex list, not closed)."""
+def inside_polygon(point_ne_m: tuple[float, float], vertices_ne_m: Sequence[tuple[float, float]]) -> bool:
+    """Whether ``point_ne_m`` lies inside the simple polygon ``vertices_ne_m`` (north, east m; on an edge: inside).
+
+    Ray casting (the even-odd rule, W. R. Franklin's PNPOLY): a ray from the
+    point to the east crosses the boundary an odd number of times from
+    inside.  O(n) in the vertices; a fence has tens.
+    """
     x, y = point_ne_m
+    n = len(vertices_ne_m)
     inside = False
-    n = len(polygon_ne_m)
     for i in range(n):
-        x1, y1 = polygon_ne_m[i]
-        x2, y2 = polygon_ne_m[(i + 1) % n]
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
+        (x1, y1), (x2, y2) = vertices_ne_m[i], vertices_ne_m[(i - 1) % n]
+        # on the edge itself: inside (a vehicle on the fence line has not left)
+        cross = (x2 - x1) * (y - y1) - (y2 - y1) * (x - x1)
+        if abs(cross) <= 1e-9 * max(1.0, abs(x2 - x1) + abs(y2 - y1)) and (
+            min(x1, x2) - 1e-9 <= x <= max(x1, x2) + 1e-9 and min(y1, y2) - 1e-9 <= y <= max(y1, y2) + 1e-9
+        ):
+            return True
+        if (x1 > x) != (x2 > x):
+            y_cross = y1 + (x - x1) * (y2 - y1) / (x2 - x1)
+            if y < y_cross:
+                inside = not inside
     return inside
 
 
 class FailsafeMonitor:
     """Checks one vehicle's limits each tick; each failsafe trips once and then stays tripped."""
 
-    def __init__(self, vehicle_id: int, limits: FailsafeLimits, started_s: float = 0.0) -> None:
+    def __init__(self, vehicle_id: int, limits: FailsafeLimits, started_s: float | None = None) -> None:
         self.vehicle_id = vehicle_id
         self.limits = limits
         self.started_s = started_s
+        """From when a silence counts if nothing was ever heard (None: the first update's time)."""
         self.tripped: dict[FailsafeKind, FailsafeAction] = {}
         self._mismatch_since: float | None = None
 
     def update(self, obs: TickObservation) -> list[FailsafeAction]:
         """The failsafes that trip at this tick (each at most once in a run)."""
         lim, t = self.limits, obs.t_s
+        if self.started_s is None:
+            self.started_s = t
         found: list[tuple[FailsafeKind, FailsafeResponse, str]] = []
         board = silent_for_s(t, obs.board_last_s, self.started_s)
         if board > lim.board_silent_s:
