@@ -11,7 +11,7 @@ rate r > 0, heading increases).  Local frame NED, heading clockwise from north.
 
 from vehicle_model.current import CurrentField
 from vehicle_model.dynamics import saturate_command, state_derivative, thrust_n
-from vehicle_model.emulator import EmulatedVehicle, EmulatorConfig
+from vehicle_model.emulator import EmulatedVehicle, EmulatorConfig, StuckRudder
 from vehicle_model.integrate import Trajectory, integrate, rk4_step
 from vehicle_model.manoeuvres import SpeedStep, SteadyStateError, SteadyTurn, speed_step, steady_turn, turning_radius_m
 from vehicle_model.params import (
@@ -50,6 +50,7 @@ __all__ = [
     "SpeedStep",
     "SteadyStateError",
     "SteadyTurn",
+    "StuckRudder",
     "Trajectory",
     "VehicleParams",
     "VehicleState",

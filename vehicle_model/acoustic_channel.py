@@ -16,6 +16,8 @@ metres during a frame, under 1 % of a kilometre's delay).  At ``r`` it is:
 4. ``collision``: another frame's reception at ``r`` overlaps it (both are lost there);
 5. ``random``: lost with ``loss_probability`` (one draw of the seeded Generator per
    sender-receiver pair in range, in receiver id order, drawn at ``t0`` so a run is reproducible);
+   a :class:`LossWindow` raises that probability for the frames that start inside it, on
+   every link (the draws are the same ones: a window changes no other frame's fate);
 
 the first cause that applies is counted (``lost.<cause>``); otherwise it is
 ``delivered``.  A frame lost at random still occupies the water: it collides.
@@ -51,6 +53,7 @@ __all__ = [
     "ChannelConfig",
     "ChannelRunner",
     "LossCause",
+    "LossWindow",
     "MemoryAcousticChannel",
     "Reception",
     "Transmission",
@@ -64,13 +67,37 @@ __all__ = [
 
 
 @dataclass(frozen=True)
+class LossWindow:
+    """Frames starting in ``start_s <= t0 < end_s`` are lost at random with ``probability`` (all links)."""
+
+    start_s: float
+    end_s: float
+    probability: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.start_s) and self.end_s > self.start_s):
+            raise InputError(f"acoustic loss window: expected start_s < end_s, got {self.start_s}, {self.end_s}")
+        if not 0.0 <= self.probability <= 1.0:
+            raise InputError(f"acoustic loss window: probability must be in [0, 1], got {self.probability}")
+
+    def active(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.end_s
+
+
+@dataclass(frozen=True)
 class ChannelConfig:
-    """The link's physics (the scenario's ``[comms]``, less the frame size, which is the modems')."""
+    """The link's physics (the scenario's ``[comms]``, less the frame size, which is the modems').
+
+    ``loss_windows``: spells of a higher loss probability (a scenario's
+    ``acoustic_loss`` fault); where several overlap the highest applies, and
+    never less than ``loss_probability``.
+    """
 
     bitrate_bps: float = 80.0
     max_range_m: float = 1500.0
     loss_probability: float = 0.0
     sound_speed_mps: float = SOUND_SPEED_MPS
+    loss_windows: tuple[LossWindow, ...] = ()
 
     def __post_init__(self) -> None:
         if not (self.bitrate_bps > 0.0 and self.max_range_m > 0.0 and self.sound_speed_mps > 0.0):
@@ -80,6 +107,14 @@ class ChannelConfig:
 
     def air_time_s(self, n_bytes: int) -> float:
         return 8.0 * n_bytes / self.bitrate_bps
+
+    def loss_probability_at(self, t_s: float) -> float:
+        """The chance that a frame starting at ``t_s`` is lost at random."""
+        p = self.loss_probability
+        for w in self.loss_windows:
+            if w.active(t_s):
+                p = max(p, w.probability)
+        return p
 
 
 @dataclass(frozen=True)
@@ -161,7 +196,7 @@ def plan_receptions(
         elif range_m > config.max_range_m:
             loss = LossCause.RANGE
         else:
-            faded = bool(rng.random() < config.loss_probability)
+            faded = bool(rng.random() < config.loss_probability_at(t0))
         out.append(Reception(transmission, rid, range_m, arrival_s, arrival_s + air_s, faded, loss))
     return out
 
@@ -225,7 +260,10 @@ class ChannelRunner:
     A reception is decided at the first :meth:`advance` at or after its
     ``end_s``: any frame that could overlap it at its receiver has started
     by then, so the decision is the batch one.  ``counters``: ``tx.frame``,
-    ``tx.bytes``, ``delivered``, ``delivered.bytes``, ``lost.<cause>``.
+    ``tx.bytes``, ``delivered``, ``delivered.bytes``, ``lost.<cause>``;
+    ``window_counters`` one Counter per ``config.loss_windows`` entry, of the
+    receptions of frames that started in it: ``in_water`` (in range, so the
+    loss draw applied), ``lost.<cause>`` and ``delivered``.
     """
 
     def __init__(
@@ -236,6 +274,7 @@ class ChannelRunner:
         self.config = config
         self.rng = rng
         self.counters: Counter[str] = Counter()
+        self.window_counters: tuple[Counter[str], ...] = tuple(Counter() for _ in config.loss_windows)
         self._pending: list[Reception] = []
         self._recent: list[Reception] = []
         self._transmissions: list[Transmission] = []
@@ -260,11 +299,16 @@ class ChannelRunner:
             others = [o for o in self._recent if o.receiver_id == r.receiver_id]
             own = [t for t in self._transmissions if t.source_id == r.receiver_id]
             decided = replace(r, loss=final_loss(r, others, own, self.config))
+            outcome = "delivered" if decided.loss is None else f"lost.{decided.loss.value}"
             if decided.loss is None:
                 self.counters["delivered"] += 1
                 self.counters["delivered.bytes"] += len(r.transmission.frame)
             else:
-                self.counters[f"lost.{decided.loss.value}"] += 1
+                self.counters[outcome] += 1
+            for window, counts in zip(self.config.loss_windows, self.window_counters, strict=True):
+                if window.active(r.transmission.start_s):
+                    counts[outcome] += 1
+                    counts["in_water"] += r.in_water
             out.append(decided)
         self._prune(t_s)
         return out

@@ -12,6 +12,14 @@ arrived for longer than ``command_timeout_s`` (1 s) it commands zero thrust
 and the rudder neutral, and reports :attr:`ActuatorFault.COMMAND_TIMEOUT` in
 every actuator frame until commands resume.  The emulator's own, longer
 timeout (10 s) stays underneath as the board's last resort.
+
+It does not surface on its own: in this model the surface is reached only
+when the autonomy asks (a DepthRequest; ABORT does), so a board whose
+autonomy has gone silent (a crashed daemon) holds the vehicle stopped at
+depth, fins neutral, and goes on publishing its sensors, ready for a
+restarted daemon to take it over where it is.  A real REMUS 100 trimmed
+positively buoyant would drift up over minutes with its propeller stopped;
+the planar emulator has no buoyancy to do that with.
 """
 
 from __future__ import annotations

@@ -11,6 +11,12 @@ multiples of the step, so the same seed and inputs give bit-identical frames
 whatever the caller's clock granularity.  Like a real board, it stops the
 propeller and centres the rudder when commands stop arriving for
 ``command_timeout_s``.
+
+A declared :class:`StuckRudder` (``EmulatorConfig.stuck_rudder``) jams the
+rudder: from its start the servo is driven to the stuck angle whatever is
+commanded, and holds it.  The actuator frames go on reporting the actual
+angle, as the board's servo feedback would, so the autonomy sees the
+commanded and the actual angle part; nothing in the frame flags the fault.
 """
 
 from __future__ import annotations
@@ -40,10 +46,29 @@ from vehicle_model.sensors import (
 from vehicle_model.state import VehicleState
 from vehicle_model.world import World
 
-__all__ = ["EmulatedVehicle", "EmulatorConfig"]
+__all__ = ["EmulatedVehicle", "EmulatorConfig", "StuckRudder"]
 
 _STOPPED = np.zeros(2)  # the command after a timeout: propeller stopped, rudder centred
 _STOPPED.flags.writeable = False
+
+
+@dataclass(frozen=True)
+class StuckRudder:
+    """The rudder jammed at ``angle_rad`` from ``start_s`` on (emulator time, s).
+
+    The servo is driven to the angle at its own rate (the model's rudder time
+    constant and rate limit: 30 deg/s for the REMUS 100) and stays there:
+    commands are still taken and counted, and have no effect on the rudder.
+    """
+
+    start_s: float
+    angle_rad: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.start_s) and self.start_s >= 0.0):
+            raise ConfigError(f"stuck rudder: start_s must be a finite time >= 0 s, got {self.start_s}")
+        if not math.isfinite(self.angle_rad):
+            raise ConfigError(f"stuck rudder: angle_rad must be finite, got {self.angle_rad}")
 
 
 @dataclass(frozen=True)
@@ -61,6 +86,7 @@ class EmulatorConfig:
     surfacing_time_s: float = 15.0
     diving_time_s: float = 15.0
     command_timeout_s: float = 10.0
+    stuck_rudder: StuckRudder | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.dt_s <= 0.1:
@@ -122,6 +148,16 @@ class EmulatedVehicle:
         self._depth_timer_s = 0.0
         self._pending: list[SensorFrame] = []
         self.commands_rejected = 0
+        self.commands_overridden = 0
+        """Rudder commands taken while the rudder is stuck that asked for another angle than the stuck one."""
+        jam = config.stuck_rudder
+        if jam is not None and abs(jam.angle_rad) > self._k.rudder_max_rad + 1e-12:
+            raise ConfigError(
+                f"stuck rudder: {math.degrees(jam.angle_rad):g} deg is beyond the rudder's travel "
+                f"(+-{math.degrees(self._k.rudder_max_rad):g} deg)"
+            )
+        self._stuck_from_step = math.inf if jam is None else math.ceil(jam.start_s / config.dt_s - 1e-9)
+        self._stuck_rad = 0.0 if jam is None else jam.angle_rad
 
     # ------------------------------------------------------------ inputs
 
@@ -158,7 +194,14 @@ class EmulatedVehicle:
             return False
         self._cmd = saturate_command([command.rpm, command.rudder_rad], self._k)
         self._last_command_t_s = self.t_s
+        if self.rudder_stuck and float(self._cmd[1]) != self._stuck_rad:
+            self.commands_overridden += 1
         return True
+
+    @property
+    def rudder_stuck(self) -> bool:
+        """Whether the declared stuck rudder holds the rudder now."""
+        return self._step >= self._stuck_from_step
 
     def request_surface(self) -> None:
         if self.depth_state in (DepthState.SUBMERGED, DepthState.DIVING):
@@ -185,7 +228,10 @@ class EmulatedVehicle:
         t = self.t_s
         if t - self._last_command_t_s >= self.config.command_timeout_s:
             self._cmd = _STOPPED
-        self._x = rk4_step(self._x, self._cmd, dt, self._k, self.current, t)
+        cmd = self._cmd
+        if self._step >= self._stuck_from_step:  # the servo drives to the stuck angle, whatever is asked
+            cmd = np.array([cmd[0], self._stuck_rad])
+        self._x = rk4_step(self._x, cmd, dt, self._k, self.current, t)
         self._step += 1
         if self.depth_state in (DepthState.SURFACING, DepthState.DIVING):
             self._depth_timer_s -= dt

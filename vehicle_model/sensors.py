@@ -6,6 +6,8 @@ hands the sensor the true state.  Faults are declared, not random surprises:
 a :class:`SensorFault` makes a sensor drop out, stick at its last value or
 carry a bias over a time window, and ``dropout_probability`` loses single
 samples at random (a DVL losing bottom lock for a ping, a GPS fix not made).
+Each sensor counts what its faults did (:attr:`Dvl.fault_counts`: the samples
+each declared fault dropped, repeated or offset), for the simulator's record.
 
 Default noise figures are those of the class of sensor a REMUS 100 carries
 (a 1.2 MHz DVL, a MEMS AHRS, a small GPS receiver on the surface), chosen
@@ -16,6 +18,8 @@ match.
 from __future__ import annotations
 
 import math
+from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -100,6 +104,8 @@ class _FaultFilter:
         self._rng = rng
         self._last: NDArray[np.float64] | None = None
         self.dropped = 0
+        self.affected: Counter[SensorFault] = Counter()
+        """Samples each declared fault changed: dropped, repeated (stuck) or offset (bias)."""
 
     def __call__(self, t_s: float, z: NDArray[np.float64]) -> NDArray[np.float64] | None:
         if not self._faults and self._p == 0.0:  # a healthy sensor (the usual case): nothing to draw or check
@@ -109,16 +115,37 @@ class _FaultFilter:
         # window does not shift the random stream of the rest of the run.
         lost = self._p > 0.0 and self._rng.random() < self._p
         active = [f for f in self._faults if f.active(t_s)]
-        if lost or any(f.kind is FaultKind.DROPOUT for f in active):
+        dropouts = [f for f in active if f.kind is FaultKind.DROPOUT]
+        if lost or dropouts:
             self.dropped += 1
+            self.affected.update(dropouts)
             return None
-        if any(f.kind is FaultKind.STUCK for f in active) and self._last is not None:
+        stuck = [f for f in active if f.kind is FaultKind.STUCK]
+        if stuck and self._last is not None:
+            self.affected.update(stuck)
             return self._last
         for f in active:
             if f.kind is FaultKind.BIAS:
                 z = z + np.asarray(f.bias)
+                self.affected[f] += 1
         self._last = z
         return z
+
+
+class _Sensor:
+    """What every sensor reports of its faults (the simulator's record of what a declared fault did)."""
+
+    _faults: _FaultFilter
+
+    @property
+    def samples_dropped(self) -> int:
+        """Samples lost so far, to a dropout fault or at random."""
+        return self._faults.dropped
+
+    @property
+    def fault_counts(self) -> Mapping[SensorFault, int]:
+        """Samples each of the config's faults changed so far: dropped, repeated (stuck) or offset (bias)."""
+        return self._faults.affected
 
 
 # ---------------------------------------------------------------- DVL
@@ -145,7 +172,7 @@ class DvlConfig:
             raise ConfigError(f"dvl: noise_mps must be >= 0, got {self.noise_mps}")
 
 
-class Dvl:
+class Dvl(_Sensor):
     def __init__(self, config: DvlConfig, rng: np.random.Generator) -> None:
         self.config = config
         self._rng = rng
@@ -181,7 +208,7 @@ class AhrsConfig:
             raise ConfigError(f"ahrs: bias_time_constant_s must be > 0, got {self.bias_time_constant_s}")
 
 
-class Ahrs:
+class Ahrs(_Sensor):
     def __init__(self, config: AhrsConfig, rng: np.random.Generator) -> None:
         self.config = config
         self._rng = rng
@@ -224,7 +251,7 @@ class GpsConfig:
         _check_rate("gps", self.rate_hz)
 
 
-class Gps:
+class Gps(_Sensor):
     """Fixes in WGS-84 about a geodetic origin; the emulator only asks while surfaced."""
 
     def __init__(
@@ -282,7 +309,7 @@ class RangeFinderConfig:
             raise ConfigError(f"range_finder: sweep_rate must be > 0, got {self.sweep_rate_radps}")
 
 
-class RangeFinder:
+class RangeFinder(_Sensor):
     """A single beam sweeping about the bow; returns the first obstacle surface along it."""
 
     def __init__(self, config: RangeFinderConfig, world: World, rng: np.random.Generator) -> None:

@@ -486,6 +486,10 @@ class VehicleLog:
     def close(self) -> None:
         self.writer.close()
 
+    def kill(self) -> None:
+        """Leave the file as a killed daemon leaves it (:meth:`bridge.flightlog.FlightLogWriter.kill`)."""
+        self.writer.kill()
+
     def __enter__(self) -> VehicleLog:
         return self
 

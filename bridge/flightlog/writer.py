@@ -321,6 +321,23 @@ class FlightLogWriter:
         if self._error is not None:
             raise LogFileError(f"{self.path}: writing the flight log failed: {self._error}") from self._error
 
+    def kill(self) -> None:
+        """Stop as a killed process stops: keep what is on disk, lose the rest, write no summary or footer.
+
+        The open chunk and anything queued are lost and the file is closed as
+        it stands, ending after its last whole chunk: what a SIGKILL leaves
+        (the lockstep simulator's daemon crash).  :mod:`.reader` reads it to
+        there.  Later writes are dropped and counted, as after :meth:`close`.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.clear()
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+        self._file.close()
+
     def __enter__(self) -> FlightLogWriter:
         return self
 
