@@ -19,10 +19,24 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic_core import PydanticCustomError
 
 from bridge.errors import ConfigError
 
-__all__ = ["FileSection", "Settings", "format_validation_error", "load_toml"]
+__all__ = ["FileSection", "Settings", "format_validation_error", "key_error", "load_toml"]
+
+_KEYED = "keyed"
+
+
+def key_error(key: str, text: str) -> PydanticCustomError:
+    """An error a whole-model check raises about one key (``faults.2.vehicle``), reported under that key.
+
+    Pydantic files a model validator's error under the model itself; raised
+    as this, the message says ``[faults.2.vehicle] text`` like a field's own
+    error does, without the whole table as what came.
+    """
+    return PydanticCustomError(_KEYED, "[{key}] {text}", {"key": key, "text": text})
+
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -39,6 +53,11 @@ def format_validation_error(path: Path | str, what: str, err: ValidationError) -
         key = ".".join(str(part) for part in e["loc"]) or "<top level>"
         if e["type"] == "extra_forbidden":
             lines.append(f"  [{key}] unknown key: not part of the schema (typo?)")
+            continue
+        ctx = e.get("ctx") or {}
+        if e["type"] == _KEYED and "key" in ctx:
+            prefix = f"{key}." if e["loc"] else ""
+            lines.append(f"  [{prefix}{ctx['key']}] {ctx['text']}")
             continue
         got = f" (got {_shown(e['input'])})" if e["type"] != "missing" else ""
         lines.append(f"  [{key}] {e['msg']}{got}")

@@ -1,7 +1,8 @@
-"""Fault injection in the lockstep simulator: each injection piece where it acts.
+"""Fault injection in the lockstep simulator: the [[faults]] schema, and each injection piece where it acts.
 
-The DVL and GPS models, the emulator's rudder, the channel's loss windows, the
-malformed-frame source on a MAVLink wire and at a modem, a killed flight log.
+1. the schema: every error names the key (``faults.<i>...``), as every other key's does;
+2. each fault where it acts: the DVL and GPS models, the emulator's rudder, the channel's loss
+   windows, the malformed-frame source on a MAVLink wire and at a modem, a killed flight log.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 import pymap3d
 import pytest
 
+from autonomy.scenario import load_scenario
 from bridge.acoustic.codec import FrameCodec, encode_frame
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.messages import NavHealth, NavMessage
@@ -45,7 +47,182 @@ from vehicle_model.wire_noise import (
     mavlink_accepts,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
+BASE = (ROOT / "config" / "scenarios" / "survey-line.toml").read_text()
 ORIGIN = (41.185, -8.706)
+
+
+# ------------------------------------------------------------------ 1. the schema
+
+
+def _with_faults(tmp_path: Path, faults: str) -> Path:
+    path = tmp_path / "faulty.toml"
+    path.write_text(BASE + "\n" + faults)
+    return path
+
+
+def _refused(tmp_path: Path, faults: str) -> str:
+    with pytest.raises(ConfigError) as err:
+        load_scenario(_with_faults(tmp_path, faults))
+    return str(err.value)
+
+
+def test_a_scenario_without_faults_has_none() -> None:
+    assert load_scenario(ROOT / "config" / "scenarios" / "survey-line.toml").faults == []
+
+
+def test_every_kind_loads_with_its_own_keys_and_the_defaults(tmp_path: Path) -> None:
+    scenario = load_scenario(
+        _with_faults(
+            tmp_path,
+            """
+[[faults]]
+kind = "dvl_dropout"
+vehicle = 2
+at_s = 80.0
+duration_s = 60.0
+[[faults]]
+kind = "gps_jump"
+vehicle = 2
+at_s = 150.0
+duration_s = 90.0
+offset_m = [0.0, 50.0]
+[[faults]]
+kind = "acoustic_loss"
+at_s = 60.0
+duration_s = 300.0
+probability = 0.5
+[[faults]]
+kind = "daemon_crash"
+vehicle = 1
+at_s = 120.0
+[[faults]]
+kind = "stuck_rudder"
+vehicle = 3
+at_s = 100.0
+angle_deg = -5
+[[faults]]
+kind = "malformed_frames"
+at_s = 10.0
+duration_s = 150.0
+rate_hz = 20.0
+""",
+        )
+    )
+    assert [f.kind for f in scenario.faults] == [
+        "dvl_dropout", "gps_jump", "acoustic_loss", "daemon_crash", "stuck_rudder", "malformed_frames",
+    ]  # fmt: skip
+    crash, stuck, noise = scenario.faults[3], scenario.faults[4], scenario.faults[5]
+    assert crash.kind == "daemon_crash" and crash.restart_after_s is None
+    assert stuck.kind == "stuck_rudder" and stuck.angle_deg == -5.0
+    assert noise.kind == "malformed_frames" and noise.wires == ["mavlink", "acoustic"]
+
+
+def test_an_unknown_kind_is_refused_naming_the_entry_and_the_kinds(tmp_path: Path) -> None:
+    msg = _refused(tmp_path, '[[faults]]\nkind = "sonar_blind"\nvehicle = 1\nat_s = 1.0\n')
+    assert "[faults.0] Input tag 'sonar_blind' found using 'kind'" in msg
+    assert "'dvl_dropout'" in msg and "'malformed_frames'" in msg
+
+
+def test_an_entry_without_a_kind_is_refused(tmp_path: Path) -> None:
+    assert "[faults.0] Unable to extract tag using discriminator 'kind'" in _refused(
+        tmp_path, "[[faults]]\nvehicle = 1\nat_s = 1.0\n"
+    )
+
+
+def test_a_missing_key_is_named(tmp_path: Path) -> None:
+    msg = _refused(tmp_path, '[[faults]]\nkind = "dvl_dropout"\nvehicle = 2\nat_s = 80.0\n')
+    assert "[faults.0.dvl_dropout.duration_s] Field required" in msg
+
+
+def test_a_key_of_another_kind_is_an_unknown_key(tmp_path: Path) -> None:
+    msg = _refused(tmp_path, '[[faults]]\nkind = "daemon_crash"\nvehicle = 1\nat_s = 80.0\nduration_s = 5.0\n')
+    assert "[faults.0.daemon_crash.duration_s] unknown key" in msg
+
+
+DVL = 'kind = "dvl_dropout"\nvehicle = 2\n'
+
+
+NOISE = 'kind = "malformed_frames"\nat_s = 1.0\nduration_s = 5.0\n'
+
+
+@pytest.mark.parametrize(
+    ("entry", "key", "wording"),
+    [
+        ('kind = "acoustic_loss"\nat_s = 1.0\nduration_s = 5.0\nprobability = 1.5', "acoustic_loss.probability", "1"),
+        (DVL + "at_s = 1.0\nduration_s = 0.0", "dvl_dropout.duration_s", "greater than 0"),
+        (DVL + "at_s = -1.0\nduration_s = 5.0", "dvl_dropout.at_s", "greater than or equal"),
+        ('kind = "dvl_dropout"\nvehicle = 16\nat_s = 1.0\nduration_s = 5.0', "dvl_dropout.vehicle", "15"),
+        (
+            'kind = "gps_jump"\nvehicle = 2\nat_s = 1.0\nduration_s = 5.0\noffset_m = [50.0]',
+            "gps_jump.offset_m",
+            "2 items",
+        ),
+        ('kind = "stuck_rudder"\nvehicle = 2\nat_s = 1.0\nangle_deg = "hard over"', "stuck_rudder.angle_deg", "number"),
+        ('kind = "daemon_crash"\nvehicle = 2\nat_s = 1.0\nrestart_after_s = 0', "daemon_crash.restart_after_s", "0"),
+        (NOISE + "rate_hz = 5000.0", "malformed_frames.rate_hz", "1000"),
+        (NOISE + 'rate_hz = 20.0\nwires = ["can"]', "malformed_frames.wires.0", "'mavlink' or 'acoustic'"),
+        (
+            NOISE + 'rate_hz = 20.0\nwires = ["acoustic", "acoustic"]',
+            "malformed_frames.wires",
+            "each wire at most once",
+        ),
+        (NOISE + "rate_hz = 20.0\nwires = []", "malformed_frames.wires", "at least 1"),
+    ],
+)
+def test_a_bad_value_is_refused_naming_its_key(tmp_path: Path, entry: str, key: str, wording: str) -> None:
+    msg = _refused(tmp_path, f"[[faults]]\n{entry}\n")
+    line = next((li for li in msg.splitlines() if li.strip().startswith(f"[faults.0.{key}]")), None)
+    assert line is not None, msg
+    assert wording in line
+
+
+@pytest.mark.parametrize(
+    ("faults", "line"),
+    [
+        (
+            '[[faults]]\nkind = "dvl_dropout"\nvehicle = 4\nat_s = 1.0\nduration_s = 5.0\n',
+            "[faults.0.vehicle] 4 is not one of the [[vehicles]] ids [1, 2, 3]",
+        ),
+        (
+            '[[faults]]\nkind = "stuck_rudder"\nvehicle = 1\nat_s = 600.0\nangle_deg = 5.0\n',
+            "[faults.0.at_s] 600.0 s is not before the run's end (duration_s = 600.0)",
+        ),
+        (
+            '[comms]\nloss_probability = 0.3\n[[faults]]\nkind = "acoustic_loss"\nat_s = 1.0\nduration_s = 5.0\n'
+            "probability = 0.1\n",
+            "[faults.0.probability] 0.1 would lower [comms] loss_probability (0.3)",
+        ),
+        (
+            '[[faults]]\nkind = "daemon_crash"\nvehicle = 1\nat_s = 10.0\nrestart_after_s = 30.0\n'
+            '[[faults]]\nkind = "daemon_crash"\nvehicle = 1\nat_s = 20.0\n',
+            "[faults.1.at_s] vehicle 1's daemon is already down then (faults.0)",
+        ),
+        (
+            '[[faults]]\nkind = "stuck_rudder"\nvehicle = 1\nat_s = 10.0\nangle_deg = 5.0\n'
+            '[[faults]]\nkind = "stuck_rudder"\nvehicle = 1\nat_s = 20.0\nangle_deg = -5.0\n',
+            "[faults.1.vehicle] vehicle 1's rudder is already stuck (faults.0)",
+        ),
+    ],
+)
+def test_what_an_entry_cannot_check_alone_is_refused_naming_its_key(tmp_path: Path, faults: str, line: str) -> None:
+    msg = _refused(tmp_path, faults)
+    assert f"  {line}" in msg.splitlines() or any(li.startswith(f"  {line}") for li in msg.splitlines()), msg
+    assert "<top level>" not in msg  # the whole file is not shown as 'what came'
+
+
+def test_a_crash_after_a_restart_is_a_new_crash(tmp_path: Path) -> None:
+    scenario = load_scenario(
+        _with_faults(
+            tmp_path,
+            '[[faults]]\nkind = "daemon_crash"\nvehicle = 1\nat_s = 10.0\nrestart_after_s = 30.0\n'
+            '[[faults]]\nkind = "daemon_crash"\nvehicle = 1\nat_s = 40.0\n',
+        )
+    )
+    assert [f.at_s for f in scenario.faults] == [10.0, 40.0]
+
+
+# ------------------------------------------------------------------ 2. each fault where it acts
 
 
 def _level(u: float = 1.5) -> np.ndarray:
