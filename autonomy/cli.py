@@ -725,9 +725,25 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     figures["mpc_step_ms"] = s["mpc_step_ms"]
     figures["acoustic"] = _without(s["acoustic"], "lost")
     _print_figures(f"{scenario.name}, seed {s['seed']}: {result.out_dir}", figures, {}, "")
+    for line in _fault_lines(s["faults"]):
+        print(f"  fault: {line}")
     for failure in s["expect_failures"]:
         print(f"  expect: {failure}")
     return 0
+
+
+def _fault_lines(records: Sequence[Mapping[str, Any]]) -> list[str]:
+    """One line per injected fault: what, on whom, when it was active, and its effect's top-level counts."""
+    lines = []
+    for r in records:
+        who = f" vehicle {r['scheduled']['vehicle']}" if "vehicle" in r["scheduled"] else ""
+        if r["active_from_s"] is None:
+            lines.append(f"{r['kind']}{who}: not reached (the run ended first)")
+            continue
+        counts = ", ".join(f"{k} {_cell(v)}" for k, v in r["effect"].items() if isinstance(v, int | float))
+        when = f"{r['active_from_s']:g}-{r['active_until_s']:g} s"
+        lines.append(f"{r['kind']}{who}, {when}" + (f": {counts}" if counts else ""))
+    return lines
 
 
 def _add_sim_parser(sub: _Subparsers) -> None:

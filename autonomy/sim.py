@@ -10,6 +10,14 @@ and publishes; the channel moves the frames in the water; on a control tick
 (0.1 s) every vehicle's loop runs.  The look-up tables are opened once and
 shared (read-only memory maps), so memory does not grow with tables x
 vehicles.
+
+The scenario's ``[[faults]]`` (:mod:`autonomy.sim_faults`) are declared to the
+emulators, the channel and the wires when the fleet is built.  A
+``daemon_crash`` is the simulator's own doing: at the first control tick at or
+after its time the vehicle's loop stops (no more ticks, its flight log left as
+a killed process leaves it) while its board and modem hardware carry on; what
+reaches the dead daemon's ports is lost.  With ``restart_after_s`` a new
+daemon starts (:func:`_restarted_loop`) on the same ports, with a new log.
 """
 
 from __future__ import annotations
@@ -19,28 +27,44 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from autonomy.bench.stats import percentile_or_none, rms_or_none
-from autonomy.flightlog.topics import VehicleLog
+from autonomy.estimation.process import BIAS, CE, CN, N_STATES, PSI, R, U, V, X, Y, propagate
+from autonomy.flightlog.topics import ESTIMATE, VehicleLog
 from autonomy.formation import Pattern
 from autonomy.lookup.tables import LookupTables
-from autonomy.records import CircleObstacle
-from autonomy.scenario import CircleObstacleSection, Scenario
+from autonomy.records import CircleObstacle, Estimate
+from autonomy.scenario import CircleObstacleSection, DaemonCrashFault, Scenario
+from autonomy.sim_faults import FaultPlan
 from autonomy.vehicle import VehicleLoop, VehicleSetup, VehicleTick
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
+from bridge.acoustic.messages import FormationPattern
 from bridge.acoustic.modem import AcousticModem
+from bridge.acoustic.transport import MemoryAcousticTransport
+from bridge.board import BoardWire
+from bridge.errors import ConfigError
+from bridge.flightlog import FlightLogReader
 from bridge.mavlink.board import MavlinkBoardSide, MavlinkBoardWire
-from bridge.records import DepthState, MissionMode
-from bridge.transport import memory_pair
-from vehicle_model import EmulatedVehicle, EmulatorConfig, RangeFinderConfig, VehicleParams
-from vehicle_model.acoustic_channel import ChannelConfig, MemoryAcousticChannel, VehicleTruth
+from bridge.records import ActuatorLimits, DepthState, MissionMode
+from bridge.transport import DatagramTransport, memory_pair
+from vehicle_model import (
+    DvlConfig,
+    EmulatedVehicle,
+    EmulatorConfig,
+    GpsConfig,
+    ModelCoefficients,
+    RangeFinderConfig,
+    VehicleParams,
+)
+from vehicle_model.acoustic_channel import ChannelConfig, MemoryAcousticChannel, Reception, VehicleTruth
 from vehicle_model.board import EmulatedBoard, actuator_limits
+from vehicle_model.wire_noise import MalformedFrames, NoisyTransport
 
 __all__ = ["SimResult", "run_scenario"]
 
@@ -54,15 +78,69 @@ CONTACT_M = 1.0
 
 @dataclass
 class _Vehicle:
+    """One vehicle: its plant and board (always running) and its daemon (``loop``; None while it is down).
+
+    ``port`` and ``acoustic`` are the daemon's ends of the board's wire and of
+    the channel, which outlive a daemon; ``ticks`` has None for every control
+    tick the daemon was down, aligned with ``truth`` (recorded every tick).
+    """
+
     vid: int
     emulator: EmulatedVehicle
     board: EmulatedBoard
-    loop: VehicleLoop
+    board_side: MavlinkBoardSide
+    port: DatagramTransport
+    acoustic: MemoryAcousticTransport
+    wire: MavlinkBoardWire
+    modem: AcousticModem
+    loop: VehicleLoop | None
     log: VehicleLog
     log_path: Path
-    ticks: list[VehicleTick] = field(default_factory=list)
+    log_paths: list[Path] = field(default_factory=list)
+    ticks: list[VehicleTick | None] = field(default_factory=list)
     truth: list[tuple[float, float, float]] = field(default_factory=list)  # (t, north, east)
     submerged: list[bool] = field(default_factory=list)
+    mode_changes: list[tuple[float, MissionMode, FormationPattern]] = field(default_factory=list)
+    """The mode changes of its earlier daemons (the running one's are its loop's)."""
+    retired: Counter[str] = field(default_factory=Counter)
+    """Wire and modem counters of the daemons it replaced, as ``mavlink.<counter>`` and ``acoustic.<counter>``
+    (a dead daemon's own stay on ``wire`` and ``modem`` until a new one replaces them)."""
+    unheard: Counter[str] = field(default_factory=Counter)
+    """What reached its ports while its daemon was down: ``mavlink`` datagrams, ``acoustic`` frames."""
+    restart_at_s: float | None = None
+    went_down: bool = False
+
+    @property
+    def running(self) -> bool:
+        return self.loop is not None
+
+    def all_mode_changes(self) -> list[tuple[float, MissionMode, FormationPattern]]:
+        return self.mode_changes + ([] if self.loop is None else list(self.loop.mode_changes))
+
+    def counters(self, prefix: str) -> Counter[str]:
+        """This vehicle's daemon-side counters of one wire (``mavlink`` or ``acoustic``), every daemon's."""
+        now = self.wire.counters if prefix == "mavlink" else self.modem.counters
+        out = Counter({k.split(".", 1)[1]: n for k, n in self.retired.items() if k.startswith(prefix + ".")})
+        out.update(now)
+        return out
+
+    def drain(self) -> None:
+        """A dead daemon's ports: whatever arrives is lost (a closed socket; a modem nobody reads)."""
+        self.unheard["mavlink"] += len(self.port.receive())
+        self.unheard["acoustic"] += len(self.acoustic.receive())
+
+
+@dataclass(frozen=True)
+class _Fleet:
+    """What every daemon of the run is built from (a restarted one too)."""
+
+    scenario: Scenario
+    params: VehicleParams
+    tables: LookupTables
+    limits: ActuatorLimits
+    schedule: TdmaSchedule
+    clock: Callable[[], float]
+    out_dir: Path
 
 
 @dataclass(frozen=True)
@@ -93,27 +171,51 @@ def _setup(scenario: Scenario, vid: int, params: VehicleParams, tables: LookupTa
     )
 
 
+def _emulator_config(scenario: Scenario, plan: FaultPlan, vid: int) -> EmulatorConfig:
+    rf = RangeFinderConfig(
+        range_m=scenario.range_finder.range_m, sweep_max_rad=math.radians(scenario.range_finder.sweep_deg)
+    )
+    return EmulatorConfig(
+        scenario.origin.lat_deg,
+        scenario.origin.lon_deg,
+        dvl=DvlConfig(faults=plan.dvl_faults(vid)),
+        gps=GpsConfig(faults=plan.gps_faults(vid)),
+        range_finder=rf,
+        stuck_rudder=plan.stuck_rudder(vid),
+    )
+
+
+def _noisy(transport: DatagramTransport, noise: list[MalformedFrames], clock: Callable[[], float]) -> DatagramTransport:
+    for frames in noise:
+        transport = NoisyTransport(transport, frames, clock)
+    return transport
+
+
+def _stuck_rudder_in_travel(scenario: Scenario, params: VehicleParams) -> None:
+    travel_deg = math.degrees(params.coefficients.rudder_max_rad)
+    for i, f in enumerate(scenario.faults):
+        if f.kind == "stuck_rudder" and abs(f.angle_deg) > travel_deg + 1e-9:
+            raise ConfigError(
+                f"scenario {scenario.name}: [faults.{i}.angle_deg] {f.angle_deg} deg is beyond the rudder's travel "
+                f"(+-{travel_deg:g} deg for this vehicle)"
+            )
+
+
 def _build(
-    scenario: Scenario, params: VehicleParams, tables: LookupTables, out_dir: Path, seed: int
-) -> tuple[list[_Vehicle], MemoryAcousticChannel, list[float]]:
-    """The fleet, the channel between them, and the simulated clock they all read (one mutable cell)."""
+    scenario: Scenario, params: VehicleParams, tables: LookupTables, out_dir: Path, seed: int, plan: FaultPlan
+) -> tuple[list[_Vehicle], MemoryAcousticChannel, list[float], _Fleet]:
+    """The fleet, the channel between them, the simulated clock they all read (one mutable cell), and what a
+    daemon is built from."""
+    _stuck_rudder_in_travel(scenario, params)
     ids = sorted(s.id for s in scenario.vehicles)
     world = scenario.world()
     current = scenario.current_field()
     limits = actuator_limits(params.coefficients)
     emulators: dict[int, EmulatedVehicle] = {}
-    rf = RangeFinderConfig(
-        range_m=scenario.range_finder.range_m, sweep_max_rad=math.radians(scenario.range_finder.sweep_deg)
-    )
     for vid in ids:
         start = scenario.vehicle(vid).initial_state()
         emulators[vid] = EmulatedVehicle(
-            params,
-            EmulatorConfig(scenario.origin.lat_deg, scenario.origin.lon_deg, range_finder=rf),
-            world,
-            current,
-            start,
-            np.random.SeedSequence([seed, vid]),
+            params, _emulator_config(scenario, plan, vid), world, current, start, np.random.SeedSequence([seed, vid])
         )
 
     def truth_at(vid: int, t_s: float) -> VehicleTruth:
@@ -125,23 +227,259 @@ def _build(
     channel = MemoryAcousticChannel(
         ids,
         truth_at,
-        ChannelConfig(comms.bitrate_bps, comms.max_range_m, comms.loss_probability),
+        ChannelConfig(comms.bitrate_bps, comms.max_range_m, comms.loss_probability, loss_windows=plan.loss_windows()),
         np.random.default_rng([seed, 9999]),
     )
     schedule = TdmaSchedule.for_fleet(ids, comms.bitrate_bps, comms.frame_bytes, comms.max_range_m)
     vehicles = []
     clock_t = [0.0]
+
+    def clock() -> float:
+        return clock_t[0]
+
+    fleet = _Fleet(scenario, params, tables, limits, schedule, clock, out_dir)
     for vid in ids:
         a, b = memory_pair()
-        wire = MavlinkBoardWire(a, vid, limits, lambda: clock_t[0])
-        side = MavlinkBoardSide(b, vid, limits, lambda: clock_t[0])
+        port = _noisy(a, plan.noise(vid, "mavlink.autonomy"), clock)
+        side = MavlinkBoardSide(_noisy(b, plan.noise(vid, "mavlink.board"), clock), vid, limits, clock)
         board = EmulatedBoard(emulators[vid], [side])
-        modem = AcousticModem(vid, channel.transport(vid), schedule, FrameCodec(comms.frame_bytes))
+        acoustic = channel.transport(vid)
+        wire, modem = _daemon_ports(fleet, vid, port, acoustic)
         log_path = out_dir / f"vehicle-{vid}.mcap"
         log = VehicleLog.open(log_path, vehicle_id=vid, name=f"auv{vid}", fleet=scenario.name)
         loop = VehicleLoop(_setup(scenario, vid, params, tables), wire, modem, log)
-        vehicles.append(_Vehicle(vid, emulators[vid], board, loop, log, log_path))
-    return vehicles, channel, clock_t
+        vehicles.append(
+            _Vehicle(vid, emulators[vid], board, side, port, acoustic, wire, modem, loop, log, log_path, [log_path])
+        )
+    return vehicles, channel, clock_t, fleet
+
+
+def _daemon_ports(
+    fleet: _Fleet, vid: int, port: DatagramTransport, acoustic: MemoryAcousticTransport
+) -> tuple[MavlinkBoardWire, AcousticModem]:
+    """A daemon's own ends of its wires: its MAVLink endpoint on the board's port, its modem driver."""
+    wire = MavlinkBoardWire(port, vid, fleet.limits, fleet.clock)
+    modem = AcousticModem(vid, acoustic, fleet.schedule, FrameCodec(fleet.scenario.comms.frame_bytes))
+    return wire, modem
+
+
+# ------------------------------------------------------------------ daemon crashes and restarts
+
+
+def _crash(v: _Vehicle, t_s: float) -> None:
+    """The vehicle's daemon dies at ``t_s``: no more ticks, its log as a kill leaves it, its ports unread."""
+    if v.loop is None:
+        return
+    v.mode_changes.extend(v.loop.mode_changes)
+    v.log.kill()
+    v.loop = None
+    v.went_down = True
+
+
+def last_logged_estimate(path: Path) -> Estimate | None:
+    """The last /estimate a flight log holds (to its last whole chunk, for a killed daemon's), None if none."""
+    last: dict[str, Any] | None = None
+    with FlightLogReader(path) as reader:
+        for _, _, payload in reader.messages((ESTIMATE,)):
+            last = payload
+    if last is None:
+        return None
+    return Estimate(
+        t_s=float(last["t_s"]),
+        x_m=float(last["x_m"]),
+        y_m=float(last["y_m"]),
+        psi_rad=float(last["psi_rad"]),
+        u_mps=float(last["u_mps"]),
+        v_mps=float(last["v_mps"]),
+        r_radps=float(last["r_radps"]),
+        rudder_rad=float(last["rudder_rad"]),
+        current_ne_mps=(float(last["current_n_mps"]), float(last["current_e_mps"])),
+        position_std_m=float(last["position_std_m"]),
+    )
+
+
+def coast(k: ModelCoefficients, speed_mps: float, duration_s: float) -> tuple[float, float]:
+    """(distance m, speed m/s) of a vehicle coasting from ``speed_mps`` for ``duration_s``, propeller stopped.
+
+    The EKF's own process model (:func:`autonomy.estimation.process.propagate`) run straight with zero
+    thrust and the rudder centred, in 0.1 s steps: the board's safe state once commands stop.
+    """
+    x = np.zeros(N_STATES)
+    x[U] = speed_mps
+    steps = max(0, math.ceil(duration_s / _COAST_STEP_S - 1e-9))
+    dt = duration_s / steps if steps else 0.0
+    for _ in range(steps):
+        x = propagate(x, 0.0, 0.0, dt, k, _BIAS_TIME_CONSTANT_S)
+    return float(math.hypot(x[X], x[Y])), float(x[U])
+
+
+_COAST_STEP_S = 0.1
+_BIAS_TIME_CONSTANT_S = 600.0  # the coast starts with no heading bias, so any positive time constant will do
+
+
+def _restarted_loop(
+    setup: VehicleSetup,
+    board: BoardWire,
+    modem: AcousticModem,
+    log: VehicleLog,
+    t_s: float,
+    last: Estimate | None,
+) -> VehicleLoop:
+    """The daemon systemd starts after a crash, at ``t_s``: a fresh process, with what such a process knows.
+
+    It knows its configuration (``setup``: the mission, the fleet, the launch
+    pose) and what its predecessor left on disk: its flight log, read to the
+    last whole chunk (``last``: the last estimate logged, at most a chunk
+    interval, 1 s, before the crash).  Nothing of the predecessor's memory.
+
+    - The EKF restarts at ``t_s`` from the logged position, its sigma grown by
+      how far the vehicle can have gone unobserved since: its coast from the
+      logged speed with the propeller stopped (:func:`coast`: what the board
+      does once commands stop) plus the logged current's drift over the gap.
+      Not dead-reckoned across the gap: the REMUS 100 is directionally
+      unstable with its rudder centred, so where the coast took it is not
+      known (the model turns one way, the vehicle another).  The heading is
+      unknown (sigma pi) until the AHRS's first frame, a tick later; that
+      first update leaves the position alone (the prior has no correlation
+      between them).  Velocity is the coast's end speed along the logged
+      heading, for the DVL to correct.  The neighbours' ranges then tie the
+      position in (cooperative navigation), as they would after a dive.
+      Without a logged estimate (a crash before the first chunk was written)
+      it starts from the launch pose, its sigma as far as the vehicle could
+      have gone since (path speed x time).
+    - The mission starts fresh: START at its first tick (having heard no one
+      yet, it takes itself for the coordinator and broadcasts its LOITER as
+      decision 1, which the fleet ignores as old), the automaton in its
+      initial state, progress re-measured from its position.  Its NAV reports
+      mode_seq 0, but the coordinator keeps each neighbour's highest reported
+      sequence, so it does not re-send its current decision: the restarted
+      vehicle follows the fleet's next new one.  Scheduled surfacings already
+      past at ``t_s`` are dropped (a fresh daemon cannot tell whether they
+      were flown).
+    - Acoustic sequence numbers start at 0 again (a fresh modem driver), and
+      the depth state is taken as submerged (the board does not surface on its
+      own; a crash at the surface would need the board's state re-announced).
+
+    MERGE HOOK (autonomy/daemon/state.py, branch daemon-base): resume here from
+    the persisted mission snapshot instead of starting fresh:
+    ``snapshot = load_snapshot(state_dir, setup.vehicle_id)``; when it loads,
+    restore the automaton (mode, pattern, resume, subject_vehicle,
+    operator_hold), the coordinator's followed ``decision_seq`` and
+    ``highest_seq``, the virtual point's ``progress_m``, ``leg_index``, the
+    mapped ``obstacles`` and the ``surfacings`` not yet taken up, and skip START;
+    a snapshot that does not load (ConfigError) falls back to this fresh start.
+    The crashed daemon would have written it every tick (save_snapshot): the
+    simulator should then call save_snapshot from its loop too.
+    """
+    x0, y0, psi0 = setup.start
+    if last is None:
+        last = Estimate(t_s, x0, y0, psi0, 0.0, 0.0, 0.0, position_std_m=max(2.0, setup.speed_mps * t_s))
+    gap_s = max(0.0, t_s - last.t_s)
+    coast_m, speed_mps = coast(setup.params.coefficients, math.hypot(last.u_mps, last.v_mps), gap_s)
+    drift_m = math.hypot(*last.current_ne_mps) * gap_s
+    fresh = replace(
+        setup,
+        start=(last.x_m, last.y_m, last.psi_rad),
+        surfacings=tuple((at, vid) for at, vid in setup.surfacings if at >= t_s),
+    )
+    loop = VehicleLoop(fresh, board, modem, log)
+    c = loop.ekf.config
+    x = np.zeros(N_STATES)
+    x[X], x[Y], x[PSI], x[U] = last.x_m, last.y_m, last.psi_rad, speed_mps
+    x[CN], x[CE] = last.current_ne_mps
+    std = np.zeros(N_STATES)
+    std[[X, Y]] = math.hypot(last.position_std_m, coast_m + drift_m)
+    std[PSI] = math.pi
+    std[[U, V]] = c.init_velocity_std_mps
+    std[R] = 0.05
+    std[[CN, CE]] = c.init_current_std_mps
+    std[BIAS] = c.bias_std_rad
+    loop.ekf.restore(t_s, x, np.diag(std**2))
+    return loop
+
+
+def _restart(v: _Vehicle, fleet: _Fleet, t_s: float) -> None:
+    """A new daemon for ``v`` at ``t_s``: a new log, new endpoints on the same ports, :func:`_restarted_loop`."""
+    last = last_logged_estimate(v.log_paths[-1])
+    log_path = fleet.out_dir / f"vehicle-{v.vid}-restart-{len(v.log_paths)}.mcap"
+    sc = fleet.scenario
+    v.log = VehicleLog.open(log_path, vehicle_id=v.vid, name=f"auv{v.vid}", fleet=sc.name)
+    v.log_paths.append(log_path)
+    v.retired.update({f"mavlink.{key}": count for key, count in v.wire.counters.items()})
+    v.retired.update({f"acoustic.{key}": count for key, count in v.modem.counters.items()})
+    v.wire, v.modem = _daemon_ports(fleet, v.vid, v.port, v.acoustic)
+    setup = _setup(sc, v.vid, fleet.params, fleet.tables)
+    v.loop = _restarted_loop(setup, v.wire, v.modem, v.log, t_s, last)
+    v.restart_at_s = None
+
+
+class _Crashes:
+    """When each vehicle's daemon goes down and comes back, and the record of what happened meanwhile."""
+
+    def __init__(self, plan: FaultPlan) -> None:
+        self.pending: list[tuple[int, DaemonCrashFault]] = sorted(plan.crashes(), key=lambda p: p[1].at_s)
+        self.records: dict[int, dict[str, Any]] = {}
+        self._open: dict[int, tuple[int, Counter[str], dict[int, int]]] = {}  # vid -> (fault, at crash)
+
+    def step(self, t_s: float, vehicles: Sequence[_Vehicle], fleet: _Fleet) -> None:
+        """At a control tick: the crashes and restarts due by ``t_s``."""
+        by_id = {v.vid: v for v in vehicles}
+        for v in vehicles:
+            if v.restart_at_s is not None and t_s >= v.restart_at_s - 1e-9:
+                _restart(v, fleet, t_s)
+                self._close(v, t_s, vehicles, restarted=True)
+        while self.pending and self.pending[0][1].at_s <= t_s + 1e-9:
+            i, f = self.pending.pop(0)
+            v = by_id[f.vehicle]
+            if not v.running:
+                continue  # the schema refuses overlapping crashes of one vehicle; nothing to stop
+            _crash(v, t_s)
+            if f.restart_after_s is not None:
+                v.restart_at_s = f.at_s + f.restart_after_s
+            mode_tx = {o.vid: o.counters("acoustic").get("tx.mode", 0) for o in vehicles}
+            at_crash = Counter(
+                command_timeouts=v.board.counters["command_timeouts"],
+                mavlink=v.unheard["mavlink"],
+                acoustic=v.unheard["acoustic"],
+            )
+            self._open[v.vid] = (i, at_crash, mode_tx)
+            self.records[i] = {"active_from_s": t_s, "active_until_s": None, "effect": {}}
+
+    def pending_restart(self, vehicles: Sequence[_Vehicle]) -> bool:
+        return any(v.restart_at_s is not None for v in vehicles)
+
+    def finish(self, t_s: float, vehicles: Sequence[_Vehicle]) -> None:
+        for v in vehicles:
+            if v.vid in self._open:
+                self._close(v, t_s, vehicles, restarted=False)
+
+    def _close(self, v: _Vehicle, t_s: float, vehicles: Sequence[_Vehicle], restarted: bool) -> None:
+        i, at_crash, mode_tx = self._open.pop(v.vid)
+        record = self.records[i]
+        record["active_until_s"] = t_s
+        board = Counter(v.board.counters)
+        record["effect"] = {
+            "restarted_at_s": t_s if restarted else None,
+            "board_command_timeouts": board["command_timeouts"] - at_crash["command_timeouts"],
+            "unheard": {
+                "mavlink": v.unheard["mavlink"] - at_crash["mavlink"],
+                "acoustic": v.unheard["acoustic"] - at_crash["acoustic"],
+            },
+            "mode_frames_sent_while_down": {
+                str(o.vid): o.counters("acoustic").get("tx.mode", 0) - mode_tx[o.vid] for o in vehicles if o is not v
+            },
+            "log_files": [p.name for p in v.log_paths],
+        }
+
+
+def _acoustic_noise(plan: FaultPlan, channel: MemoryAcousticChannel, decided: list[Reception], t_s: float) -> None:
+    """Malformed frames due at each modem, handed up as its demodulator would (not in the water)."""
+    for vid in channel.runner.vehicle_ids:
+        for frames in plan.noise(vid, "acoustic"):
+            for r in decided:
+                frames.observe(r.transmission.frame)
+            for frame in frames.due(t_s):
+                channel.transport(vid).deliver(frame)
 
 
 def run_scenario(
@@ -153,10 +491,12 @@ def run_scenario(
     speedup: float | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> SimResult:
-    """Fly ``scenario``; write summary.json, one MCAP per vehicle and tracks.png into ``out_dir``."""
+    """Fly ``scenario``; write summary.json, one MCAP per vehicle (and per restart) and tracks.png into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     seed = scenario.seed if seed is None else seed
-    vehicles, channel, clock_t = _build(scenario, params, tables, out_dir, seed)
+    plan = FaultPlan(scenario, seed)
+    vehicles, channel, clock_t, fleet = _build(scenario, params, tables, out_dir, seed, plan)
+    crashes = _Crashes(plan)
     wall0 = time.perf_counter()
     steps = math.floor(scenario.duration_s / PHYSICS_DT_S + 1e-9)
     t = 0.0
@@ -165,14 +505,21 @@ def run_scenario(
         clock_t[0] = t
         for v in vehicles:
             v.board.step(t)
-        channel.advance(t)
+        decided = channel.advance(t)
+        _acoustic_noise(plan, channel, decided, t)
         if k % CONTROL_EVERY == 0:
+            crashes.step(t, vehicles, fleet)
             for v in vehicles:
-                v.ticks.append(v.loop.tick(t))
+                if v.loop is None:
+                    v.drain()
+                    v.ticks.append(None)
+                else:
+                    v.ticks.append(v.loop.tick(t))
                 s = v.emulator.state
                 v.truth.append((t, s.x_m, s.y_m))
                 v.submerged.append(v.emulator.depth_state is DepthState.SUBMERGED)
-            if all(v.loop.mode is MissionMode.RECOVERY for v in vehicles):
+            running = [v.loop for v in vehicles if v.loop is not None]
+            if all(loop.mode is MissionMode.RECOVERY for loop in running) and not crashes.pending_restart(vehicles):
                 break
         if speedup is not None:
             ahead = t / speedup - (time.perf_counter() - wall0)
@@ -181,10 +528,20 @@ def run_scenario(
         if progress is not None and k % 200 == 0:
             progress(t, scenario.duration_s)
     wall = time.perf_counter() - wall0
+    crashes.finish(t, vehicles)
     for v in vehicles:
-        v.log.close()
+        if v.running:
+            v.log.close()
         v.board.close()
     summary = _summary(scenario, vehicles, channel.counters, t, wall, seed)
+    summary["faults"] = plan.records(
+        t,
+        {v.vid: {**v.emulator.dvl.fault_counts, **v.emulator.gps.fault_counts} for v in vehicles},
+        channel.runner.window_counters,
+        crashes.records,
+        {v.vid: v.emulator.commands_overridden for v in vehicles},
+    )
+    summary["wires"] = {str(v.vid): _wire_counters(v) for v in vehicles}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     try:
         from autonomy.flightlog.plot import plot
@@ -195,20 +552,58 @@ def run_scenario(
             for o in scenario.obstacles
             if isinstance(o, CircleObstacleSection)
         ]
-        plot([v.log_path for v in vehicles], out_dir / "tracks.png", waypoints, truth)
+        plot([p for v in vehicles for p in v.log_paths], out_dir / "tracks.png", waypoints, truth)
     except Exception as exc:  # the picture is a convenience: a plotting failure must not lose the summary
         (out_dir / "tracks.error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
     return SimResult(summary, out_dir)
 
 
+_SEND_SIDE_DROPS = frozenset({"non_finite_command", "stale", "queue_full", "invalid"})
+"""Drop counters of what an end refused to send, not of what it received."""
+
+
+def _wire_counters(v: _Vehicle) -> dict[str, Any]:
+    """Each receiving end's traffic and refusals as its own counters say (every daemon's, at the vehicle's end).
+
+    ``tx`` and ``rx``: messages (MAVLink) or frames (acoustic) sent and taken; ``drop``: what it received
+    and refused, by cause (its ``drop.<cause>`` counters less the send side's); ``unheard``: what reached
+    the daemon's end while it was down.
+    """
+
+    def end(counters: Counter[str], tx: str, rx: str, unheard: int | None = None) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "tx": sum(n for key, n in counters.items() if key.startswith(tx)),
+            "rx": sum(n for key, n in counters.items() if key.startswith(rx)),
+            "drop": {
+                cause: n
+                for key, n in sorted(counters.items())
+                if key.startswith("drop.") and (cause := key.split(".", 1)[1]) not in _SEND_SIDE_DROPS
+            },
+        }
+        if unheard is not None:
+            out["unheard"] = unheard
+        return out
+
+    return {
+        "mavlink.autonomy": end(v.counters("mavlink"), "tx.", "rx.", v.unheard["mavlink"]),
+        "mavlink.board": end(v.board_side.counters, "tx.", "rx."),
+        "acoustic": end(v.counters("acoustic"), "tx.frame", "rx.frame", v.unheard["acoustic"]),
+    }
+
+
 # ------------------------------------------------------------------ scoring (the truth)
 
 
+def _trace_vehicle(vehicles: list[_Vehicle]) -> _Vehicle:
+    """Whose modes are the formation's: the lowest id whose daemon never went down (it followed every decision
+    the fleet took; the lowest id of all when every daemon went down)."""
+    return next((v for v in vehicles if not v.went_down), vehicles[0])
+
+
 def _mode_trace(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
-    """The formation's mode: the lowest id's, which follows every decision the fleet takes."""
-    lead = vehicles[0].loop
+    """The formation's mode: the changes of :func:`_trace_vehicle`."""
     trace: list[dict[str, Any]] = []
-    for t, mode, pattern in lead.mode_changes:
+    for t, mode, pattern in _trace_vehicle(vehicles).all_mode_changes():
         if trace and trace[-1]["mode"] == mode.name:
             continue
         trace.append({"t": t, "mode": mode.name, "pattern": pattern.name.lower()})
@@ -225,9 +620,10 @@ def _reached(v: _Vehicle, goal: Sequence[float]) -> bool:
     TDMA cycle later or, with frames lost, several (30 % loss on
     `lossy-link` put one 60 m past it).
     """
-    if v.loop.mode is not MissionMode.RECOVERY:
+    if v.loop is None or v.loop.mode is not MissionMode.RECOVERY:
         return False
-    on_path = [i for i, tick in enumerate(v.ticks) if tick.mode in (MissionMode.A, MissionMode.B, MissionMode.C)]
+    path_modes = (MissionMode.A, MissionMode.B, MissionMode.C)
+    on_path = [i for i, tick in enumerate(v.ticks) if tick is not None and tick.mode in path_modes]
     if not on_path:
         return False
     return min(math.hypot(v.truth[i][1] - goal[0], v.truth[i][2] - goal[1]) for i in on_path) < GOAL_RADIUS_M
@@ -255,6 +651,8 @@ def _summary(
             clearance = min(clearance, float(np.min(c)))
             collisions += int(np.sum((c[1:] <= 0.0) & (c[:-1] > 0.0)) + (c[0] <= 0.0))
         for tick, (_, x, y) in zip(v.ticks, v.truth, strict=True):
+            if tick is None:
+                continue  # its daemon was down: no estimate, no slot, no decision
             ekf_err.append(math.hypot(tick.estimate.x_m - x, tick.estimate.y_m - y))
             if tick.mode is MissionMode.A:
                 slot_err.append(math.hypot(tick.slot_ne_m[0] - x, tick.slot_ne_m[1] - y))
@@ -280,7 +678,7 @@ def _summary(
                 elif d >= CONTACT_M:
                     touching.discard((a, b))
                 ta, tb = va.ticks[i], vb.ticks[i]
-                if ta.mode is MissionMode.A and tb.mode is MissionMode.A:
+                if ta is not None and tb is not None and ta.mode is MissionMode.A and tb.mode is MissionMode.A:
                     dx = (xa - xb) - (ta.slot_ne_m[0] - tb.slot_ne_m[0])
                     dy = (ya - yb) - (ta.slot_ne_m[1] - tb.slot_ne_m[1])
                     formation_err.append(math.hypot(dx, dy))
@@ -301,7 +699,7 @@ def _summary(
         "formation_error_rms_m": rms_or_none(formation_err),
         "ekf_position_rms_m": rms_or_none(ekf_err),
         "mode_trace": trace,
-        "final_modes": {str(v.vid): v.loop.mode.name for v in vehicles},
+        "final_modes": {str(v.vid): None if v.loop is None else v.loop.mode.name for v in vehicles},
         "mpc_step_ms": {
             "p50": percentile_or_none(steps_ms, 50),
             "p99": percentile_or_none(steps_ms, 99),

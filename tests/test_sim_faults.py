@@ -1,20 +1,32 @@
-"""Fault injection in the lockstep simulator: the [[faults]] schema, and each injection piece where it acts.
+"""Fault injection in the lockstep simulator: the [[faults]] schema, each injection piece, and each shipped case.
+
+Three layers, as the feature has them:
 
 1. the schema: every error names the key (``faults.<i>...``), as every other key's does;
 2. each fault where it acts: the DVL and GPS models, the emulator's rudder, the channel's loss
-   windows, the malformed-frame source on a MAVLink wire and at a modem, a killed flight log.
+   windows, the malformed-frame source on a MAVLink wire and at a modem, a killed flight log,
+   the seeding;
+3. end to end (slow): every scenario in ``config/scenarios/faults/`` flown by ``rasauv sim``: it
+   completes, summary.json records the fault, nothing collides, every log reads (a crashed
+   daemon's up to its crash), and the outcome each fault has today.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pymap3d
 import pytest
 
-from autonomy.scenario import load_scenario
+from autonomy.cli import main
+from autonomy.scenario import Scenario, load_scenario
+from autonomy.sim import coast, last_logged_estimate
+from autonomy.sim_faults import FaultPlan
 from bridge.acoustic.codec import FrameCodec, encode_frame
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.messages import NavHealth, NavMessage
@@ -22,6 +34,7 @@ from bridge.acoustic.modem import AcousticModem
 from bridge.errors import ConfigError
 from bridge.flightlog import FlightLogReader, FlightLogWriter
 from bridge.flightlog import schemas as s
+from bridge.flightlog.reader import read_log
 from bridge.mavlink.board import MavlinkBoardSide, MavlinkBoardWire
 from bridge.records import ActuatorCommand, ActuatorFrame, AhrsFrame, DvlFrame
 from bridge.transport import memory_pair
@@ -48,8 +61,10 @@ from vehicle_model.wire_noise import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+FAULTS_DIR = ROOT / "config" / "scenarios" / "faults"
 BASE = (ROOT / "config" / "scenarios" / "survey-line.toml").read_text()
 ORIGIN = (41.185, -8.706)
+KINDS = {"dvl_dropout", "gps_jump", "acoustic_loss", "daemon_crash", "stuck_rudder", "malformed_frames"}
 
 
 # ------------------------------------------------------------------ 1. the schema
@@ -141,8 +156,6 @@ def test_a_key_of_another_kind_is_an_unknown_key(tmp_path: Path) -> None:
 
 
 DVL = 'kind = "dvl_dropout"\nvehicle = 2\n'
-
-
 NOISE = 'kind = "malformed_frames"\nat_s = 1.0\nduration_s = 5.0\n'
 
 
@@ -220,6 +233,23 @@ def test_a_crash_after_a_restart_is_a_new_crash(tmp_path: Path) -> None:
         )
     )
     assert [f.at_s for f in scenario.faults] == [10.0, 40.0]
+
+
+def test_a_stuck_angle_beyond_the_rudders_travel_is_refused_by_the_simulator(tmp_path: Path) -> None:
+    path = _with_faults(tmp_path, '[[faults]]\nkind = "stuck_rudder"\nvehicle = 3\nat_s = 1.0\nangle_deg = 20.0\n')
+    out = tmp_path / "out"
+    assert main(["sim", str(path), "--out", str(out), "--quiet"]) == 2
+    assert not (out / "summary.json").exists()
+
+
+def test_the_shipped_fault_scenarios_load_and_cover_every_kind() -> None:
+    files = sorted(FAULTS_DIR.glob("*.toml"))
+    kinds = set()
+    for path in files:
+        scenario = load_scenario(path)
+        assert scenario.faults, f"{path.name}: no [[faults]]"
+        kinds |= {f.kind for f in scenario.faults}
+    assert kinds == KINDS
 
 
 # ------------------------------------------------------------------ 2. each fault where it acts
@@ -411,3 +441,300 @@ def test_a_killed_flight_log_reads_to_its_last_whole_chunk(tmp_path: Path) -> No
         assert reader.truncated and not reader.complete
     assert times == pytest.approx([0.1 * k for k in range(len(times))])
     assert times[-1] == pytest.approx(4.3)  # the open chunk (4.4 to 5.2 s) is what a kill loses
+
+
+def test_the_last_logged_estimate_is_read_back_from_a_killed_log(tmp_path: Path) -> None:
+    from autonomy.flightlog.topics import VehicleLog
+    from autonomy.records import Estimate
+
+    log = VehicleLog.open(tmp_path / "v.mcap", vehicle_id=3)
+    for k in range(35):
+        log.log_estimate(Estimate(0.1 * k, 1.0 * k, -2.0, 0.3, 1.5, 0.0, 0.01, position_std_m=0.9))
+    log.kill()
+    last = last_logged_estimate(tmp_path / "v.mcap")
+    assert last is not None and 2.0 <= last.t_s < 3.4
+    assert last.x_m == pytest.approx(10.0 * last.t_s) and last.position_std_m == 0.9
+
+
+def test_a_stopped_propeller_coasts_a_bounded_distance_slowing_down(params: VehicleParams) -> None:
+    d10, u10 = coast(params.coefficients, 1.5, 10.0)
+    d30, u30 = coast(params.coefficients, 1.5, 30.0)
+    assert 0.0 < u30 < u10 < 1.5
+    assert d10 < d30 < 1.5 * 30.0
+    assert coast(params.coefficients, 1.5, 0.0) == (0.0, 1.5)
+
+
+def test_fault_randomness_is_seeded_per_fault_and_per_receiver() -> None:
+    scenario = load_scenario(FAULTS_DIR / "malformed-frames.toml")
+
+    def drawn(plan: FaultPlan) -> list[bytes]:
+        ends = [plan.noise(vid, end)[0] for vid in (1, 2, 3) for end in ("mavlink.autonomy", "acoustic")]
+        return [frame for noise in ends for frame in noise.due(50.0)]
+
+    assert drawn(FaultPlan(scenario, 1)) == drawn(FaultPlan(scenario, 1))
+    assert drawn(FaultPlan(scenario, 1)) != drawn(FaultPlan(scenario, 2))
+    ends = [FaultPlan(scenario, 1).noise(vid, "mavlink.board")[0].due(50.0) for vid in (1, 2)]
+    assert ends[0] != ends[1]  # each receiver has its own stream
+
+
+def test_a_plan_without_faults_declares_nothing() -> None:
+    scenario: Scenario = load_scenario(ROOT / "config" / "scenarios" / "survey-line.toml")
+    plan = FaultPlan(scenario, 1)
+    assert plan.loss_windows() == () and plan.crashes() == []
+    assert all(plan.noise(1, end) == [] for end in ("mavlink.autonomy", "mavlink.board", "acoustic"))
+    assert plan.dvl_faults(1) == () and plan.gps_faults(1) == () and plan.stuck_rudder(1) is None
+
+
+# ------------------------------------------------------------------ 3. end to end
+
+_RUNS: dict[str, Path] = {}
+
+
+def _flown(name: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The shipped scenario flown once per test session (its tests share the run)."""
+    if name not in _RUNS:
+        out = tmp_path_factory.mktemp(name) / "out"
+        assert main(["sim", str(FAULTS_DIR / f"{name}.toml"), "--out", str(out), "--quiet"]) == 0
+        _RUNS[name] = out
+    return _RUNS[name]
+
+
+def _summary(out: Path) -> dict[str, Any]:
+    summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    return summary
+
+
+def _messages(path: Path, topics: tuple[str, ...]) -> list[tuple[str, float, dict[str, Any]]]:
+    return [(m.topic, m.t_s, m.payload) for m in read_log(path, topics)]
+
+
+NAMES = sorted(p.stem for p in FAULTS_DIR.glob("*.toml"))
+COLLIDES = {"coordinator-crash"}
+"""Scenarios in which a vehicle runs into another today (see test_..._the_dead_coordinator_is_not_run_into)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_the_fault_scenario_completes_and_its_summary_records_each_fault(
+    name: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    out = _flown(name, tmp_path_factory)
+    summary = _summary(out)
+    scenario = load_scenario(FAULTS_DIR / f"{name}.toml")
+    assert summary["sim_time_s"] <= scenario.duration_s
+    assert [f["kind"] for f in summary["faults"]] == [f.kind for f in scenario.faults]
+    for record, fault in zip(summary["faults"], scenario.faults, strict=True):
+        assert record["scheduled"] == fault.model_dump(mode="json")
+        assert record["active_from_s"] == pytest.approx(fault.at_s, abs=0.1)
+        assert record["active_from_s"] <= record["active_until_s"] <= summary["sim_time_s"]
+        assert record["effect"]
+    assert set(summary["wires"]) == {"1", "2", "3"}
+    assert summary["mode_trace"][0]["mode"] == "LOITER"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in NAMES if n not in COLLIDES])
+def test_nothing_collides(name: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    summary = _summary(_flown(name, tmp_path_factory))
+    assert summary["collisions"] == 0, summary["min_separation_m"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_every_flight_log_reads_and_a_crashed_daemons_up_to_its_crash(
+    name: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    out = _flown(name, tmp_path_factory)
+    summary = _summary(out)
+    crashed = {
+        record["scheduled"]["vehicle"]: record for record in summary["faults"] if record["kind"] == "daemon_crash"
+    }
+    logs = sorted(out.glob("*.mcap"))
+    assert len(logs) == 3 + sum(r["effect"]["restarted_at_s"] is not None for r in crashed.values())
+    for path in logs:
+        with FlightLogReader(path) as reader:
+            times = [m.t_s for m in reader.messages()]
+            ended_whole = reader.complete and not reader.truncated
+        assert times, path.name
+        vid = int(path.stem.split("-")[1])
+        killed = vid in crashed and path.name == f"vehicle-{vid}.mcap"
+        if killed:
+            at = crashed[vid]["active_from_s"]
+            assert not ended_whole, f"{path.name}: a killed daemon leaves no footer"
+            assert at - 2.0 <= max(times) <= at, f"{path.name}: ends at {max(times)}, crash at {at}"
+        else:
+            assert ended_whole, path.name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal])
+def test_a_fault_the_fleet_flies_through_meets_its_expectations(
+    name: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    summary = _summary(_flown(name, tmp_path_factory))
+    assert summary["expect_ok"] is True, summary["expect_failures"]
+    assert set(summary["final_modes"].values()) == {"RECOVERY"}
+
+
+def _wire_ok(summary: dict[str, Any]) -> None:
+    """Every board message reached the vehicle's daemon or its dead port, nothing else did, and the board took
+    every command: the counts match to the last tick's messages, still in flight at the end."""
+    for vid, ends in summary["wires"].items():
+        auto, board = ends["mavlink.autonomy"], ends["mavlink.board"]
+        assert 0 <= board["tx"] - auto["rx"] - auto["unheard"] <= 10, (vid, board["tx"], auto)
+        assert 0 <= auto["tx"] - board["rx"] <= 2, (vid, auto["tx"], board)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_every_message_on_the_board_wire_is_accounted_for(name: str, tmp_path_factory: pytest.TempPathFactory) -> None:
+    _wire_ok(_summary(_flown(name, tmp_path_factory)))
+
+
+@pytest.mark.slow
+def test_malformed_frames_on_every_wire_are_counted_and_dropped_and_none_reaches_the_loop(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    summary = _summary(_flown("malformed-frames", tmp_path_factory))
+    (fault,) = summary["faults"]
+    injected = fault["effect"]["injected"]
+    assert fault["effect"]["frames_injected"] == 3 * 3 * 20 * 150  # 3 vehicles x 3 receiving ends, 20 Hz, 150 s
+    assert all(n > 0 for n in fault["effect"]["by_kind"].values())
+    delivered = summary["acoustic"]["frames_delivered"]
+    assert sum(ends["acoustic"]["rx"] for ends in summary["wires"].values()) <= delivered
+    for vid, ends in summary["wires"].items():
+        for end in ("mavlink.autonomy", "mavlink.board"):
+            assert sum(ends[end]["drop"].values()) >= injected[vid][end], (vid, end)
+        refused = ends["acoustic"]["drop"]
+        assert refused.get("crc", 0) + refused.get("malformed", 0) == injected[vid]["acoustic"], vid
+    assert summary["reached_goal"] is True and set(summary["final_modes"].values()) == {"RECOVERY"}
+
+
+@pytest.mark.slow
+def test_a_dvl_dropout_of_60_s_is_flown_through_on_dead_reckoning(tmp_path_factory: pytest.TempPathFactory) -> None:
+    out = _flown("dvl-dropout", tmp_path_factory)
+    summary = _summary(out)
+    (fault,) = summary["faults"]
+    at, end = fault["active_from_s"], fault["active_until_s"]
+    assert end - at == 60.0 and fault["effect"]["samples_dropped"] == 120  # 60 s at 2 Hz
+    dvl_times = [t for _, t, _ in _messages(out / "vehicle-2.mcap", ("/sensor/dvl",))]
+    assert [t for t in dvl_times if at - 1.0 <= t < at + 0.2] and [t for t in dvl_times if end <= t < end + 1.0]
+    assert not [t for t in dvl_times if at + 0.2 <= t < end]  # the loop heard none (stamped on its clock)
+    assert summary["ekf_position_rms_m"] < 2.0
+    assert summary["reached_goal"] is True and set(summary["final_modes"].values()) == {"RECOVERY"}
+
+
+@pytest.mark.slow
+def test_a_50_m_gps_jump_at_a_surfacing_is_gated_out_by_the_ekf(tmp_path_factory: pytest.TempPathFactory) -> None:
+    out = _flown("gps-jump-surfacing", tmp_path_factory)
+    summary = _summary(out)
+    (fault,) = summary["faults"]
+    assert fault["effect"]["fixes_offset"] >= 10  # the surfaced fixes of vehicle 2's mode D
+    offsets = []
+    estimate: dict[str, Any] = {}
+    for topic, t_s, payload in _messages(out / "vehicle-2.mcap", ("/estimate", "/sensor/gps")):
+        if topic == "/estimate":
+            estimate = payload
+        elif fault["active_from_s"] <= t_s < fault["active_until_s"]:
+            n, e, _ = pymap3d.geodetic2ned(payload["lat_deg"], payload["lon_deg"], 0.0, *ORIGIN, 0.0)
+            offsets.append(math.hypot(n - estimate["x_m"], e - estimate["y_m"]))
+    assert len(offsets) == fault["effect"]["fixes_offset"]
+    assert min(offsets) > 40.0, "the estimate followed a jumped fix"
+    assert summary["ekf_position_rms_m"] < 2.0
+    assert summary["reached_goal"] is True and summary["expect_ok"] is True, summary["expect_failures"]
+
+
+@pytest.mark.slow
+def test_half_the_acoustic_frames_lost_for_five_minutes_the_fleet_still_flies_the_mission(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    summary = _summary(_flown("acoustic-loss", tmp_path_factory))
+    (fault,) = summary["faults"]
+    effect = fault["effect"]
+    assert fault["active_until_s"] - fault["active_from_s"] == pytest.approx(300.0)
+    in_range = effect["receptions_in_range"]
+    assert in_range > 50 and 0.3 < effect["lost"].get("random", 0) / in_range < 0.7
+    assert summary["reached_goal"] is True and set(summary["final_modes"].values()) == {"RECOVERY"}
+
+
+@pytest.mark.slow
+def test_after_the_coordinators_crash_the_next_id_issues_the_decisions(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    out = _flown("coordinator-crash", tmp_path_factory)
+    summary = _summary(out)
+    (fault,) = summary["faults"]
+    effect = fault["effect"]
+    crash_s = fault["scheduled"]["at_s"]
+    assert fault["active_from_s"] == crash_s and effect["restarted_at_s"] is None
+    assert fault["active_until_s"] == summary["sim_time_s"]
+    assert effect["mode_frames_sent_while_down"]["2"] > 0 and effect["mode_frames_sent_while_down"]["3"] == 0
+    assert effect["board_command_timeouts"] == 1  # its board went to its safe state once, and stayed there
+    assert effect["unheard"]["mavlink"] > 0
+    trace = [(m["t"], m["mode"]) for m in summary["mode_trace"]]  # vehicle 2's: vehicle 1 went down
+    assert [m for t, m in trace if t > crash_s] == ["D", "RECOVERY"]
+    modes_3 = [(t, p["mode"], p["sequence"]) for _, t, p in _messages(out / "vehicle-3.mcap", ("/mode",))]
+    before = max(seq for t, _, seq in modes_3 if t < crash_s)
+    after = [(t, mode, seq) for t, mode, seq in modes_3 if t > crash_s]
+    assert [mode for _, mode, _ in after] == ["D", "RECOVERY"]
+    assert all(t > crash_s + 90.0 and seq > before for t, _, seq in after)  # past the liveness timeout, seq continued
+    assert summary["final_modes"] == {"1": None, "2": "RECOVERY", "3": "RECOVERY"}
+    assert summary["reached_goal"] is False  # vehicle 1 never got there
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known hazard: the dead coordinator coasts ~20 m, turns (rudder centred, directionally unstable) into "
+    "vehicle 2's lane and is run into; the survivors neither sense it (the emulated range finder sees no vehicles) "
+    "nor keep clear of a silent neighbour, and its board holds depth",
+)
+def test_after_the_coordinators_crash_the_dead_coordinator_is_not_run_into(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    assert _summary(_flown("coordinator-crash", tmp_path_factory))["collisions"] == 0
+
+
+@pytest.mark.slow
+def test_a_restarted_daemon_starts_afresh_from_its_last_logged_estimate_and_ends_with_the_fleet(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    out = _flown("daemon-restart", tmp_path_factory)
+    summary = _summary(out)
+    (fault,) = summary["faults"]
+    effect = fault["effect"]
+    crash_s = fault["scheduled"]["at_s"]
+    restart_s = crash_s + fault["scheduled"]["restart_after_s"]
+    assert (fault["active_from_s"], fault["active_until_s"]) == (crash_s, restart_s)
+    assert effect["restarted_at_s"] == restart_s
+    assert effect["log_files"] == ["vehicle-3.mcap", "vehicle-3-restart-1.mcap"]
+    assert effect["board_command_timeouts"] == 1
+    last = last_logged_estimate(out / "vehicle-3.mcap")
+    assert last is not None
+    fresh = _messages(out / "vehicle-3-restart-1.mcap", ("/estimate", "/mode"))
+    first_mode = next(p for topic, _, p in fresh if topic == "/mode")
+    assert (first_mode["t_s"], first_mode["mode"]) == (restart_s, "LOITER")  # START afresh
+    first = next(p for topic, _, p in fresh if topic == "/estimate")
+    assert first["t_s"] == pytest.approx(restart_s, abs=0.11)
+    assert math.hypot(first["x_m"] - last.x_m, first["y_m"] - last.y_m) < 1.0  # from where the old one left it
+    assert first["position_std_m"] > 10.0  # its sigma grown by the coast it did not see
+    assert summary["final_modes"] == {"1": "RECOVERY", "2": "RECOVERY", "3": "RECOVERY"}
+    assert sum(len(_messages(out / name, ("/command",))) for name in effect["log_files"]) > 0
+
+
+@pytest.mark.slow
+def test_a_stuck_rudder_shows_as_actual_against_commanded_in_the_log(tmp_path_factory: pytest.TempPathFactory) -> None:
+    out = _flown("stuck-rudder", tmp_path_factory)
+    summary = _summary(out)
+    (fault,) = summary["faults"]
+    assert fault["effect"]["commands_overridden"] > 0
+    stuck = math.radians(fault["scheduled"]["angle_deg"])
+    settled_s = fault["active_from_s"] + 2.0  # the servo's travel to the stuck angle, at 30 deg/s
+    log = _messages(out / "vehicle-3.mcap", ("/actuators", "/command"))
+    actual = [p["rudder_rad"] for topic, t, p in log if topic == "/actuators" and t > settled_s]
+    commanded = [p["rudder_rad"] for topic, t, p in log if topic == "/command" and t > settled_s]
+    assert actual and all(a == pytest.approx(stuck, abs=1e-3) for a in actual)  # 1e-3 rad: the wire's resolution
+    assert max(abs(c - stuck) for c in commanded) > math.radians(5.0)  # the autonomy asked for something else
+    others = [p["rudder_rad"] for _, t, p in _messages(out / "vehicle-2.mcap", ("/actuators",)) if t > settled_s]
+    assert max(others) - min(others) > math.radians(1.0)  # the other vehicles' rudders still move
+    assert set(Counter(summary["final_modes"].values())) == {"RECOVERY"}
