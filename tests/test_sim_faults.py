@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -737,4 +736,4 @@ def test_a_stuck_rudder_shows_as_actual_against_commanded_in_the_log(tmp_path_fa
     assert max(abs(c - stuck) for c in commanded) > math.radians(5.0)  # the autonomy asked for something else
     others = [p["rudder_rad"] for _, t, p in _messages(out / "vehicle-2.mcap", ("/actuators",)) if t > settled_s]
     assert max(others) - min(others) > math.radians(1.0)  # the other vehicles' rudders still move
-    assert set(Counter(summary["final_modes"].values())) == {"RECOVERY"}
+    assert set(summary["final_modes"].values()) == {"RECOVERY"}
