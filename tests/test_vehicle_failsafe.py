@@ -175,11 +175,13 @@ def test_a_vehicle_whose_board_falls_silent_aborts_and_says_why(tmp_path: Path) 
     from autonomy.lookup.tables import ensure_tables
     from autonomy.scenario import load_scenario
     from autonomy.sim import CONTROL_EVERY, PHYSICS_DT_S, _build
+    from autonomy.sim_faults import FaultPlan
     from bridge.records import MissionMode
     from vehicle_model import load_vehicle_params
 
     scenario = load_scenario(Path(__file__).resolve().parents[1] / "config" / "scenarios" / "survey-line.toml")
-    vehicles, channel, clock = _build(scenario, load_vehicle_params(), ensure_tables(progress=False), tmp_path, 1)
+    tables = ensure_tables(progress=False)
+    vehicles, channel, clock, _ = _build(scenario, load_vehicle_params(), tables, tmp_path, 1, FaultPlan(scenario, 1))
     silent_from = 30.0
     for k in range(1, int(40.0 / PHYSICS_DT_S) + 1):
         t = round(k * PHYSICS_DT_S, 9)
@@ -194,6 +196,7 @@ def test_a_vehicle_whose_board_falls_silent_aborts_and_says_why(tmp_path: Path) 
     for v in vehicles:
         v.log.close()
     first = vehicles[0].loop
+    assert first is not None
     assert first.mode is MissionMode.ABORT
     # The actuator status is the slower stream, so it goes stale first; the whole board follows.
     assert {a.failsafe for a in first.failsafe_actions} == {FailsafeKind.BOARD_SILENT, FailsafeKind.ACTUATOR_STALE}
