@@ -203,3 +203,10 @@ def test_a_vehicle_whose_board_falls_silent_aborts_and_says_why(tmp_path: Path) 
     assert all(a.response is FailsafeResponse.ABORT for a in first.failsafe_actions)
     assert silent_from + 1.0 < min(a.t_s for a in first.failsafe_actions) < silent_from + 2.5
     assert all(v.loop.failsafe_actions == [] and v.loop.mode is not MissionMode.ABORT for v in vehicles[1:])
+
+
+def test_a_restarted_loop_counts_acoustic_silence_from_its_own_start() -> None:
+    """Resumed 300 s into the mission, having heard no one yet: not 300 s of silence."""
+    monitor = FailsafeMonitor(1, FailsafeLimits(acoustic_silent_loiter_s=120.0))
+    assert kinds(monitor, healthy(300.0, mission_start_s=0.0, acoustic_last_s=None)) == set()
+    assert kinds(monitor, healthy(421.0, mission_start_s=0.0, acoustic_last_s=None)) == {FailsafeKind.ACOUSTIC_SILENT}

@@ -216,7 +216,7 @@ class FailsafeMonitor:
             elapsed = t - obs.mission_start_s
             if elapsed > lim.mission_max_s:
                 found.append((FailsafeKind.MISSION_TIME, FailsafeResponse.ABORT, f"mission time {elapsed:.0f} s"))
-            silent = silent_for_s(t, obs.acoustic_last_s, obs.mission_start_s)
+            silent = silent_for_s(t, obs.acoustic_last_s, max(obs.mission_start_s, self.started_s))
             if silent > lim.acoustic_silent_loiter_s:
                 found.append(
                     (FailsafeKind.ACOUSTIC_SILENT, FailsafeResponse.RECORD, f"no neighbour heard for {silent:.0f} s")

@@ -510,6 +510,9 @@ class VehicleLoop:
         if self.failsafe.started_s is None:
             self.failsafe.started_s = t_s  # silences count from this loop's first tick (a restart's too)
         underway = self.mode not in _STOPPED_MODES and self._depth is DepthState.SUBMERGED
+        if not (self.mode in _SUBMERGED_MODES and self._depth is DepthState.SUBMERGED):
+            # Off the acoustic link by design (at or on the way to the surface, stopped): not a silence.
+            self._acoustic_last_s = t_s
         obs = TickObservation(
             t_s,
             self._mission_start_s,
