@@ -508,8 +508,10 @@ def _messages(path: Path, topics: tuple[str, ...]) -> list[tuple[str, float, dic
 
 
 NAMES = sorted(p.stem for p in FAULTS_DIR.glob("*.toml"))
-COLLIDES = {"coordinator-crash"}
-"""Scenarios in which a vehicle runs into another today (see test_..._the_dead_coordinator_is_not_run_into)."""
+COLLIDES = {"coordinator-crash", "dvl-dropout-long"}
+"""Scenarios in which a vehicle runs into another today: the dead coordinator (see
+test_..._the_dead_coordinator_is_not_run_into); after its own surfacing for a fix, vehicle 2 comes up at
+the end of the path late and out of its slot, and drifts into vehicle 3 already waiting at the surface."""
 
 
 @pytest.mark.slow
@@ -759,3 +761,38 @@ def test_a_fault_the_vehicle_can_fly_through_trips_no_abort(
 @pytest.mark.slow
 def test_garbage_on_every_wire_trips_no_failsafe_at_all(tmp_path_factory: pytest.TempPathFactory) -> None:
     assert _summary(_flown("malformed-frames", tmp_path_factory))["failsafe_actions"] == []
+
+
+@pytest.mark.slow
+def test_an_estimator_degraded_too_long_surfaces_that_vehicle_for_a_fix_and_it_rejoins(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    out = _flown("dvl-dropout-long", tmp_path_factory)
+    summary = _summary(out)
+    (trip,) = summary["failsafe_actions"]
+    assert (trip["vehicle"], trip["failsafe"], trip["response"]) == (2, "estimator_degraded", "surface_for_fix")
+    dropout = summary["faults"][0]
+    assert dropout["active_from_s"] + 60.0 < trip["t_s"] < dropout["active_from_s"] + 70.0
+    modes = [(t, p["mode"]) for _, t, p in _messages(out / "vehicle-2.mcap", ("/mode",))]
+    after = [m for t, m in modes if t >= trip["t_s"]]
+    assert after[:2] == ["D", "A"]  # up for the fix, then back to the formation
+    assert summary["reached_goal"] is True
+    assert summary["final_modes"] == {"1": "RECOVERY", "2": "RECOVERY", "3": "RECOVERY"}
+
+
+@pytest.mark.slow
+def test_a_lost_link_holds_the_fleet_and_it_flies_on_once_it_hears_again(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    summary = _summary(_flown("acoustic-silence", tmp_path_factory))
+    loss = summary["faults"][0]
+    trips = summary["failsafe_actions"]
+    assert {a["vehicle"] for a in trips} == {1, 2, 3}
+    assert all(a["failsafe"] == "acoustic_silent" and a["response"] == "loiter" for a in trips)
+    modes = [(m["t"], m["mode"]) for m in summary["mode_trace"]]
+    held = [t for t, m in modes if m == "LOITER" and t > 100.0]
+    resumed = [t for t, m in modes if m == "A" and held and t > held[0]]
+    # 120 s after the last frame heard, at most a TDMA cycle (14 s) before the loss began
+    assert held and loss["active_from_s"] + 120.0 - 15.0 < held[0] < loss["active_until_s"]
+    assert resumed and loss["active_until_s"] <= resumed[0] < loss["active_until_s"] + 30.0
+    assert summary["reached_goal"] is True and summary["collisions"] == 0

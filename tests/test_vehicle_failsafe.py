@@ -116,11 +116,13 @@ def test_estimator_failed_aborts_at_once() -> None:
     assert [(a.failsafe, a.response) for a in actions] == [(FailsafeKind.ESTIMATOR_FAILED, FailsafeResponse.ABORT)]
 
 
-def test_estimator_degraded_beyond_its_limit_is_recorded_not_aborted() -> None:
+def test_estimator_degraded_beyond_its_limit_asks_for_a_fix_not_an_abort() -> None:
     monitor = FailsafeMonitor(1, FailsafeLimits(estimator_degraded_max_s=60.0))
     assert kinds(monitor, healthy(150.0, degraded_since_s=100.0)) == set()
     actions = monitor.update(healthy(161.0, degraded_since_s=100.0))
-    assert [(a.failsafe, a.response) for a in actions] == [(FailsafeKind.ESTIMATOR_DEGRADED, FailsafeResponse.RECORD)]
+    assert [(a.failsafe, a.response) for a in actions] == [
+        (FailsafeKind.ESTIMATOR_DEGRADED, FailsafeResponse.SURFACE_FOR_FIX)
+    ]
 
 
 def test_leaving_the_geofence_aborts() -> None:
@@ -148,10 +150,22 @@ def test_infeasible_control_beyond_its_limit_aborts() -> None:
     assert kinds(monitor, healthy(20.5, infeasible_since_s=10.0)) == {FailsafeKind.INFEASIBLE_CONTROL}
 
 
-def test_acoustic_silence_from_every_neighbour_is_recorded() -> None:
-    monitor = FailsafeMonitor(1, FailsafeLimits(acoustic_silent_loiter_s=120.0))
+def test_acoustic_silence_from_every_neighbour_holds_then_ends_the_mission() -> None:
+    monitor = FailsafeMonitor(1, FailsafeLimits(acoustic_silent_loiter_s=120.0, acoustic_silent_surface_s=600.0))
     actions = monitor.update(healthy(200.0, acoustic_last_s=79.0))
-    assert [(a.failsafe, a.response) for a in actions] == [(FailsafeKind.ACOUSTIC_SILENT, FailsafeResponse.RECORD)]
+    assert [(a.failsafe, a.response) for a in actions] == [(FailsafeKind.ACOUSTIC_SILENT, FailsafeResponse.LOITER)]
+    actions = monitor.update(healthy(700.0, acoustic_last_s=79.0))
+    assert [(a.failsafe, a.response) for a in actions] == [
+        (FailsafeKind.ACOUSTIC_SILENT_LONG, FailsafeResponse.RECOVER)
+    ]
+    assert monitor.active == {FailsafeKind.ACOUSTIC_SILENT, FailsafeKind.ACOUSTIC_SILENT_LONG}
+
+
+def test_a_cleared_condition_is_no_longer_active_and_trips_again_when_it_returns() -> None:
+    monitor = FailsafeMonitor(1, FailsafeLimits(acoustic_silent_loiter_s=120.0))
+    assert kinds(monitor, healthy(200.0, acoustic_last_s=79.0)) == {FailsafeKind.ACOUSTIC_SILENT}
+    assert kinds(monitor, healthy(201.0)) == set() and monitor.active == frozenset()
+    assert kinds(monitor, healthy(400.0, acoustic_last_s=250.0)) == {FailsafeKind.ACOUSTIC_SILENT}
 
 
 def test_each_failsafe_trips_once() -> None:

@@ -119,6 +119,14 @@ class MissionEvent(Enum):
     """The ground station commanded DO_SET_MODE RECOVERY: end the mission now, surface and wait for pick-up."""
     OPERATOR_RESET = auto()
     """The ground station commanded DO_SET_MODE IDLE: leave ABORT or RECOVERY (only with no fault active)."""
+    FIX_NEEDED = auto()
+    """The estimator has been DEGRADED for longer than its limit: surface for a GPS fix, then rejoin (level)."""
+    LINK_LOST = auto()
+    """No neighbour heard for the failsafe's first limit: hold here, on dead-reckoned neighbours (level)."""
+    LINK_LOST_LONG = auto()
+    """No neighbour heard for the failsafe's second limit: end the mission at the surface (level)."""
+    LINK_REGAINED = auto()
+    """A neighbour is heard again after LINK_LOST: leave the hold it put this vehicle in."""
 
 
 FLEET_EVENTS: frozenset[MissionEvent] = frozenset(
@@ -301,6 +309,11 @@ def end_and_everyone_surfaced(state: MissionState, ctx: MissionContext) -> bool:
     return end_of_mission(state, ctx) and (ctx.live_ids | {ctx.self_id}) <= (ctx.surfaced_ids | {ctx.self_id})
 
 
+def held_alone(state: MissionState, ctx: MissionContext) -> bool:
+    """A hold with no other vehicle up: the one a lost link (or an operator) put this vehicle in."""
+    return state.operator_hold and state.subject == 0
+
+
 def pattern_restored(state: MissionState, ctx: MissionContext) -> bool:
     """The pattern has been set back to the mission's (PASSAGE_CLEARED has come)."""
     return state.pattern is ctx.mission_pattern
@@ -328,6 +341,8 @@ class Effect(Enum):
     """Lift the operator's hold (keeps a surfacing in progress remembered)."""
     END_SURFACING = auto()
     """The surfaced vehicle is back: forget it, keep any operator hold."""
+    BEGIN_FIX = auto()
+    """Remember A as the return and this vehicle as the subject: its own surfacing for a fix."""
 
 
 @dataclass(frozen=True)
@@ -390,6 +405,10 @@ def _rows() -> tuple[Transition, ...]:
         T(M.A, E.SURFACE_DUE, another_is_subject, M.LOITER, (_a(K.LOITER_HERE),), Effect.BEGIN_SURFACING),
         T(M.A, E.SURFACE_DUE, always, M.A),
         T(M.A, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
+        # The failsafes (autonomy/vehicle/failsafe.py): a fix on the estimator's behalf, a lost link.
+        T(M.A, E.FIX_NEEDED, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_FIX),
+        T(M.LOITER, E.LINK_REGAINED, held_alone, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH)), Effect.CLEAR),
+        T(M.LOITER, E.LINK_REGAINED, always, M.LOITER),
         # B: characterise in a transversal line, then decide.
         T(M.B, E.PASSAGE_WIDE, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         T(M.B, E.PASSAGE_BLOCKED, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
@@ -415,6 +434,9 @@ def _rows() -> tuple[Transition, ...]:
     ]
     for mode in (M.A, M.B, M.C):
         rows.append(T(mode, E.OPERATOR_LOITER, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.HOLD))
+        rows.append(T(mode, E.LINK_LOST, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.HOLD))
+    for mode in (M.LOITER, M.A, M.B, M.C):
+        rows.append(T(mode, E.LINK_LOST_LONG, always, M.RECOVERY, _RECOVER, Effect.CLEAR))
     for mode in _RUNNING:
         rows.append(T(mode, E.OPERATOR_RECOVERY, always, M.RECOVERY, _RECOVER, Effect.CLEAR))
     # A fault or an operator's abort wins in every mode but ABORT itself (already safe).
@@ -456,6 +478,8 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.PATH_END,
             E.ALL_SURFACED,
             E.OPERATOR_RESET,
+            E.FIX_NEEDED,
+            E.LINK_LOST,
         }
     ),
     # A passage decided outside B is stale; the depth events belong to D.
@@ -475,6 +499,7 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.ALL_SURFACED,
             E.OPERATOR_RESUME,
             E.OPERATOR_RESET,
+            E.LINK_REGAINED,
         }
     ),
     # While characterising, more obstacles in range join the same decision; a surfacing or the
@@ -495,6 +520,8 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.ALL_SURFACED,
             E.OPERATOR_RESUME,
             E.OPERATOR_RESET,
+            E.FIX_NEEDED,
+            E.LINK_REGAINED,
         }
     ),
     # In the passage the decision stands (the controller's obstacle field keeps the clearance);
@@ -516,6 +543,8 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.ALL_SURFACED,
             E.OPERATOR_RESUME,
             E.OPERATOR_RESET,
+            E.FIX_NEEDED,
+            E.LINK_REGAINED,
         }
     ),
     # At the surface: one surfacing at a time, and an operator's LOITER waits until it is back.
@@ -535,6 +564,10 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.OPERATOR_LOITER,
             E.OPERATOR_RESUME,
             E.OPERATOR_RESET,
+            E.FIX_NEEDED,
+            E.LINK_LOST,
+            E.LINK_LOST_LONG,
+            E.LINK_REGAINED,
         }
     ),
 }
@@ -559,6 +592,8 @@ def _apply_effect(state: MissionState, effect: Effect, ctx: MissionContext) -> M
         return replace(state, resume=None, subject=0, operator_hold=False)
     if effect is Effect.BEGIN_SURFACING:
         return replace(state, resume=MissionMode.A, subject=ctx.surfacing_vehicle, operator_hold=False)
+    if effect is Effect.BEGIN_FIX:
+        return replace(state, resume=MissionMode.A, subject=ctx.self_id, operator_hold=False)
     if effect is Effect.BEGIN_END:
         return replace(state, resume=MissionMode.RECOVERY, subject=0, operator_hold=False)
     if effect is Effect.HOLD:

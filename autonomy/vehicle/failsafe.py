@@ -13,14 +13,19 @@ state the rule directly:
   the commanded one for ``rudder_mismatch_s`` on end -> abort (a rate-limited
   servo lags a step by well under a second; a jammed one never catches up);
 - estimator FAILED -> abort (the loop's FAULT); DEGRADED for longer than
-  ``estimator_degraded_max_s`` -> recorded (the surfacing for a fix it calls
-  for is the daemon issue's next step);
+  ``estimator_degraded_max_s`` -> surface for a GPS fix, then dive and rejoin;
 - outside the geofence polygon, or the mission longer than ``mission_max_s``
   -> abort;
 - no feasible control (the controller's INFEASIBLE) for ``infeasible_max_s``
   on end -> abort;
-- every neighbour silent for ``acoustic_silent_loiter_s`` -> recorded (the
-  formation flies on dead-reckoned neighbours meanwhile).
+- every neighbour silent: the formation flies on dead-reckoned neighbours,
+  after ``acoustic_silent_loiter_s`` holds where it is (LOITER, until one is
+  heard again), after ``acoustic_silent_surface_s`` ends the mission at the
+  surface (RECOVERY).
+
+Each failsafe trips once while its condition holds, and again if it returns
+after clearing; :attr:`FailsafeMonitor.active` is what holds now, for the
+loop's level events.
 
 Times in seconds on the loop's clock; positions NED metres from the mission origin.
 """
@@ -57,11 +62,18 @@ class FailsafeKind(StrEnum):
     MISSION_TIME = "mission_time"
     INFEASIBLE_CONTROL = "infeasible_control"
     ACOUSTIC_SILENT = "acoustic_silent"
+    ACOUSTIC_SILENT_LONG = "acoustic_silent_long"
 
 
 class FailsafeResponse(StrEnum):
     ABORT = "abort"
     """Surface: zero thrust, fins neutral (the automaton's ABORT)."""
+    SURFACE_FOR_FIX = "surface_for_fix"
+    """Surface for a GPS fix, then dive and rejoin (a D of this vehicle's own)."""
+    LOITER = "loiter"
+    """Hold where the formation is, until the condition clears."""
+    RECOVER = "recover"
+    """End the mission at the surface and wait for pick-up (RECOVERY)."""
     RECORD = "record"
     """Logged and reported; the mission goes on."""
 
@@ -172,6 +184,8 @@ class FailsafeMonitor:
         self.started_s = started_s
         """From when a silence counts if nothing was ever heard (None: the first update's time)."""
         self.tripped: dict[FailsafeKind, FailsafeAction] = {}
+        self.active: frozenset[FailsafeKind] = frozenset()
+        """The conditions holding at the last update (a trip's response lasts while its condition does)."""
         self._mismatch_since: float | None = None
 
     def update(self, obs: TickObservation) -> list[FailsafeAction]:
@@ -205,7 +219,11 @@ class FailsafeMonitor:
         degraded = persisted_s(t, obs.degraded_since_s)
         if degraded > lim.estimator_degraded_max_s:
             found.append(
-                (FailsafeKind.ESTIMATOR_DEGRADED, FailsafeResponse.RECORD, f"estimator DEGRADED for {degraded:.0f} s")
+                (
+                    FailsafeKind.ESTIMATOR_DEGRADED,
+                    FailsafeResponse.SURFACE_FOR_FIX,
+                    f"estimator DEGRADED for {degraded:.0f} s",
+                )
             )
         if obs.mission_start_s is not None:
             if lim.geofence_ne_m is not None and not inside_polygon(obs.position_ne_m, lim.geofence_ne_m):
@@ -219,7 +237,15 @@ class FailsafeMonitor:
             silent = silent_for_s(t, obs.acoustic_last_s, max(obs.mission_start_s, self.started_s))
             if silent > lim.acoustic_silent_loiter_s:
                 found.append(
-                    (FailsafeKind.ACOUSTIC_SILENT, FailsafeResponse.RECORD, f"no neighbour heard for {silent:.0f} s")
+                    (FailsafeKind.ACOUSTIC_SILENT, FailsafeResponse.LOITER, f"no neighbour heard for {silent:.0f} s")
+                )
+            if silent > lim.acoustic_silent_surface_s:
+                found.append(
+                    (
+                        FailsafeKind.ACOUSTIC_SILENT_LONG,
+                        FailsafeResponse.RECOVER,
+                        f"no neighbour heard for {silent:.0f} s",
+                    )
                 )
         infeasible = persisted_s(t, obs.infeasible_since_s)
         if infeasible > lim.infeasible_max_s:
@@ -227,6 +253,11 @@ class FailsafeMonitor:
                 (FailsafeKind.INFEASIBLE_CONTROL, FailsafeResponse.ABORT, f"no feasible control for {infeasible:.0f} s")
             )
         out = []
+        holding = {kind for kind, _, _ in found}
+        for kind in [k for k in self.tripped if k not in holding]:
+            # Cleared (the DVL is back, a neighbour heard): re-armed, so a second time is recorded too.
+            del self.tripped[kind]
+        self.active = frozenset(holding)
         for kind, response, detail in found:
             if kind in self.tripped:
                 continue

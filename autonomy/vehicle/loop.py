@@ -89,6 +89,7 @@ from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
 from autonomy.vehicle.failsafe import (
     FailsafeAction,
+    FailsafeKind,
     FailsafeLimits,
     FailsafeMonitor,
     FailsafeResponse,
@@ -139,6 +140,12 @@ _FLEET_ACTIONS = frozenset(
     {ActionKind.SET_PATTERN, ActionKind.RESTORE_PATTERN, ActionKind.LOITER_HERE, ActionKind.RESUME_PATH}
 )
 """What the whole formation must do at once: a coordinator holds these back until the fleet hears its decision."""
+_LEVEL_FAILSAFES = (
+    (FailsafeKind.ESTIMATOR_DEGRADED, MissionEvent.FIX_NEEDED),
+    (FailsafeKind.ACOUSTIC_SILENT, MissionEvent.LINK_LOST),
+    (FailsafeKind.ACOUSTIC_SILENT_LONG, MissionEvent.LINK_LOST_LONG),
+)
+"""The failsafes whose response is a mode of the automaton's, and the event that asks for it."""
 
 
 def _extent_m(pattern: Pattern, n: int, spacing_m: float) -> tuple[float, float]:
@@ -526,6 +533,7 @@ class VehicleLoop:
             (est.x_m, est.y_m),
             self._infeasible_since,
         )
+        was_silent = FailsafeKind.ACOUSTIC_SILENT in self.failsafe.active
         for action in self.failsafe.update(obs):
             self.failsafe_actions.append(action)
             if self.log is not None:
@@ -534,6 +542,13 @@ class VehicleLoop:
             if action.response is FailsafeResponse.ABORT:
                 self._aborting = True
                 self._raise(MissionEvent.FAULT, t_s)
+        # The other responses are level events, raised while their condition holds: a fix waits for A.
+        active = self.failsafe.active
+        for kind, event in _LEVEL_FAILSAFES:
+            if kind in active:
+                self._raise(event, t_s)
+        if was_silent and FailsafeKind.ACOUSTIC_SILENT not in active:
+            self._raise(MissionEvent.LINK_REGAINED, t_s)
 
     def _raise(self, event: MissionEvent, t_s: float) -> None:
         # The fleet takes a passage decision together, each vehicle its own (ANTICIPATED_EVENTS):
