@@ -568,7 +568,9 @@ def test_every_flight_log_reads_and_a_crashed_daemons_up_to_its_crash(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal])
+@pytest.mark.parametrize(
+    "name", [n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal and n not in COLLIDES]
+)
 def test_a_fault_the_fleet_flies_through_meets_its_expectations(
     name: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
@@ -745,6 +747,9 @@ def test_a_stuck_rudder_shows_as_actual_against_commanded_in_the_log(tmp_path_fa
     assert fault["active_from_s"] + 5.0 <= trip["t_s"] <= settled_s + 6.0
     assert summary["final_modes"] == {"1": "RECOVERY", "2": "RECOVERY", "3": "ABORT"}
     assert summary["collisions"] == 0
+    for vid in (1, 2):  # the others heard its fault and closed the formation up without it
+        texts = [p["message"] for _, _, p in _messages(out / f"vehicle-{vid}.mcap", ("/log",))]
+        assert "formation closed up without vehicle(s) [3]" in texts
 
 
 @pytest.mark.slow

@@ -296,6 +296,7 @@ class VehicleLoop:
         self._infeasible_since: float | None = None
         self._mission_start_s: float | None = None
         self._aborting = False
+        self._faulted: set[int] = set()
 
     # ------------------------------------------------------------ the tick
 
@@ -315,6 +316,7 @@ class VehicleLoop:
             (t_s if self._degraded_since is None else self._degraded_since) if self._health is Health.DEGRADED else None
         )
         self._take_acoustic(t_s)
+        self._close_up(t_s)
         for message in self.avoid.tick(t_s):
             self.modem.send(message)
         if self.log is not None and self.avoid.map.version != self._logged_map_version:
@@ -411,7 +413,12 @@ class VehicleLoop:
                 seq = unwrap_seq(msg.mode_seq, self.mission.coordinator.highest_seq)
                 eligible = not msg.health & (NavHealth.ACTUATOR_FAULT | NavHealth.SENSOR_FAULT)
                 self.mission = on_heard(self.mission, src, t_s, seq, eligible)
-                self._progress_reports[src] = ProgressReport(src, msg.t_s, msg.progress_m, msg.speed_mps)
+                if eligible:
+                    self._progress_reports[src] = ProgressReport(src, msg.t_s, msg.progress_m, msg.speed_mps)
+                else:
+                    # Aborted or failed: out of the formation, and its progress no longer pulls the fleet's.
+                    self._faulted.add(src)
+                    self._progress_reports.pop(src, None)
                 self._neighbour_reports[src] = report
             elif isinstance(msg, ModeMessage):
                 self.mission = on_heard(self.mission, src, t_s)
@@ -507,6 +514,22 @@ class VehicleLoop:
         if end_of_mission and (transmitted or self._live_ids(t_s) <= self._surfaced_ids):
             events.append(MissionEvent.ALL_SURFACED)
         return events
+
+    def _close_up(self, t_s: float) -> None:
+        """Take the vehicles that reported a fault out of the formation: the others close up its slots.
+
+        On its last NAV before it surfaces an aborted vehicle says it is not fit
+        (ACTUATOR_FAULT); each vehicle reassigns the pattern among the rest, by
+        least travel, blended over the usual transition (a triangle of three
+        closed to two moves no one: the rear slot left is on the port side).
+        """
+        members = tuple(v for v in self.formation.vehicle_ids if v not in self._faulted)
+        if len(members) == len(self.formation.vehicle_ids) or self.id not in members:
+            return
+        gone = sorted(set(self.formation.vehicle_ids) - set(members))
+        self.formation = self.formation.reassigned(self.formation.pattern, t_s, 30.0, vehicle_ids=members)
+        if self.log is not None:
+            self.log.log_event(t_s, LogLevel.WARNING, f"formation closed up without vehicle(s) {gone}")
 
     def _check_failsafes(self, t_s: float, est: Estimate) -> None:
         """Feed the failsafe monitor; an abort-class trip raises FAULT (ABORT: surface, thrust zero)."""
@@ -677,7 +700,8 @@ class VehicleLoop:
         if self._slot_error_m(t_s, est) >= self.setup.ready_tolerance_m:
             return False
         for report in self._neighbour_reports.values():
-            if report.vehicle_id not in self.setup.fleet_ids or t_s - report.t_s > self.setup.coordination.max_age_s:
+            stale = t_s - report.t_s > self.setup.coordination.max_age_s
+            if stale or self.formation.index_of(report.vehicle_id) is None:
                 continue
             x, y = dead_reckon_ne_m(report, t_s)[0]
             slot = self._slot(report.vehicle_id, t_s).point_ne_m
