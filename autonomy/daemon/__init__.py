@@ -22,9 +22,13 @@ The loop itself is :class:`autonomy.vehicle.VehicleLoop`; the daemon only
 gives it a real clock and real transports.
 """
 
-from autonomy.daemon.config import DaemonConfig, FailsafeConfig, RatesConfig, load_daemon_config
-from autonomy.daemon.state import MissionSnapshot, load_snapshot, save_snapshot
-from autonomy.daemon.systemd import SystemdNotifier, Watchdog, ping_due, watchdog_from_environ
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from autonomy.daemon.config import DaemonConfig, FailsafeConfig, RatesConfig, load_daemon_config
+    from autonomy.daemon.state import MissionSnapshot, load_snapshot, save_snapshot
+    from autonomy.daemon.systemd import SystemdNotifier, Watchdog, ping_due, watchdog_from_environ
 
 __all__ = [
     "DaemonConfig",
@@ -39,3 +43,18 @@ __all__ = [
     "save_snapshot",
     "watchdog_from_environ",
 ]
+
+_MODULE_OF = {
+    **dict.fromkeys(("DaemonConfig", "FailsafeConfig", "RatesConfig", "load_daemon_config"), "config"),
+    **dict.fromkeys(("MissionSnapshot", "load_snapshot", "save_snapshot"), "state"),
+    **dict.fromkeys(("SystemdNotifier", "Watchdog", "ping_due", "watchdog_from_environ"), "systemd"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """The names above, imported when first asked for: ``autonomy.daemon.systemd`` alone (the emulator's and the
+    channel's sd_notify) must not load the config, which pulls in the whole vehicle loop."""
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
