@@ -26,6 +26,11 @@ The config file (paths in it are relative to the file)::
     # bind = "127.0.0.1:14550"
     # state_dir = "state"                           # where the parameter file lives
 
+    # [truth]                                       # optional: the true state for `rasauv channel`
+    # fleet = "loopback"
+    # connect = ["tcp/127.0.0.1:7447"]              # the channel process listens there
+    # rate_hz = 5.0
+
 With ``[gcs]`` the process also serves the vehicle's ground-station link
 (:class:`bridge.mavlink.gcs.GroundStationLink`) from the emulator's *true*
 state: a bench tool, so that an operator can check a ground station's setup
@@ -33,6 +38,13 @@ state: a bench tool, so that an operator can check a ground station's setup
 before any autonomy runs.  Arming and modes are only recorded; nothing steers,
 and an abort asks the board to surface.  The daemon serves the same link from
 its estimate.
+
+With ``[truth]`` (:class:`vehicle_model.truth_feed.TruthFeedConfig`) the
+process also publishes its vehicle's true state on the simulation-only Zenoh
+key ``rasauv/<fleet>/truth/<id>`` at ``rate_hz``, stamped with UTC: what the
+real-time acoustic channel (``rasauv channel``) needs to decide who hears
+whom, and when.  It is the emulator's, as the water is: no daemon reads it.
+It needs ``time_factor = 1`` (the channel runs on the real clock).
 """
 
 from __future__ import annotations
@@ -48,9 +60,12 @@ from typing import Annotated, Self
 
 from pydantic import Field, model_validator
 
+from autonomy.daemon.systemd import SystemdNotifier
 from autonomy.parameters import VEHICLE_PARAMETERS
 from autonomy.scenario import load_scenario
+from bridge.acoustic.transport import open_zenoh_session
 from bridge.board import BoardSideWire, CanBusConfig, MavlinkWireConfig
+from bridge.errors import ConfigError
 from bridge.mavlink.board import MavlinkBoardSide, udp_transport
 from bridge.mavlink.dialect import mavlink
 from bridge.mavlink.gcs import (
@@ -71,6 +86,7 @@ from bridge.transport import UdpTransport
 from vehicle_model import EmulatedVehicle, EmulatorConfig, load_vehicle_params
 from vehicle_model.board import EmulatedBoard, actuator_limits
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
+from vehicle_model.truth_feed import TruthFeedConfig, TruthPublisher, TruthSample
 
 __all__ = ["EXAMPLE_EMULATE_CONFIG", "EmulateConfig", "EmulatedProcess", "load_emulate_config", "run_realtime"]
 
@@ -103,6 +119,16 @@ class EmulateConfig(FileSection):
     time_factor: Annotated[float, Field(gt=0.0, le=1000.0)] = 1.0
     board: BoardSideConfig
     gcs: EmulatorGcsConfig | None = None
+    truth: TruthFeedConfig | None = None
+
+    @model_validator(mode="after")
+    def _truth_in_real_time(self) -> EmulateConfig:
+        if self.truth is not None and self.time_factor != 1.0:
+            raise ValueError(
+                f"[truth] needs time_factor = 1 (got {self.time_factor:g}): the acoustic channel it feeds runs on "
+                "the real clock; remove [truth] to run faster than real time"
+            )
+        return self
 
 
 def load_emulate_config(path: Path | str) -> tuple[EmulateConfig, Path]:
@@ -169,16 +195,21 @@ class EmulatedProcess:
     wires: tuple[BoardSideWire, ...]
     time_factor: float
     reporter: TruthReporter | None = None
+    truth: TruthPublisher | None = None
 
     def step(self, t_s: float) -> None:
         self.board.step(t_s)
         if self.reporter is not None:
             self.reporter.step(t_s)
+        if self.truth is not None:
+            self.truth.step(t_s)
 
     def close(self) -> None:
         self.board.close()
         if self.reporter is not None:
             self.reporter.link.close()
+        if self.truth is not None:
+            self.truth.close()
 
     @classmethod
     def from_config(cls, config: EmulateConfig, base: Path, clock: Callable[[], float]) -> Self:
@@ -219,7 +250,10 @@ class EmulatedProcess:
                 base_dir=base,
             )
             reporter = TruthReporter(link, emulator)
-        return cls(board, tuple(wires), config.time_factor, reporter)
+        truth = None
+        if config.truth is not None:
+            truth = _truth_publisher(config.truth, base, config.vehicle_id, emulator)
+        return cls(board, tuple(wires), config.time_factor, reporter, truth)
 
     def endpoints(self) -> list[str]:
         """Where each wire listens, for the people and the tests that connect to it."""
@@ -232,7 +266,26 @@ class EmulatedProcess:
         if self.reporter is not None and isinstance(self.reporter.link.transport, UdpTransport):
             signed = "signed" if self.reporter.link.signed else "unsigned"
             out.append(f"ground station MAVLink on udp {self.reporter.link.transport.local_address} ({signed})")
+        if self.truth is not None:
+            out.append(f"true state on Zenoh {self.truth.key} at {1.0 / self.truth.period_s:g} Hz (for the channel)")
         return out
+
+
+def _truth_publisher(config: TruthFeedConfig, base: Path, vehicle_id: int, emulator: EmulatedVehicle) -> TruthPublisher:
+    """The ``[truth]`` feed: a Zenoh session of its own, the state stamped with UTC at each publication."""
+    if config.config_file is not None and not Path(config.config_file).is_absolute():
+        config = config.model_copy(update={"config_file": str(base / config.config_file)})
+    try:
+        session = open_zenoh_session(config)
+    except ConfigError as exc:
+        raise ConfigError(f"[truth] {exc}") from None
+
+    def state(t_s: float) -> TruthSample:
+        s = emulator.state
+        vn, ve = _ground_velocity_ne(emulator, t_s)
+        return TruthSample(vehicle_id, time.time(), s.x_m, s.y_m, 0.0, vn, ve, surfaced=not emulator.acoustic_available)
+
+    return TruthPublisher(session, config.fleet, vehicle_id, config.rate_hz, state, owns_session=True)
 
 
 def run_realtime(
@@ -287,12 +340,16 @@ def serve(
     """Run one emulated vehicle until SIGTERM/SIGINT (or ``duration_s`` of wall time); the ticks run.
 
     ``announce`` gets one line per endpoint once they are open (with the port
-    the system chose, for a bind to port 0).
+    the system chose, for a bind to port 0); then ``READY=1`` goes to
+    ``$NOTIFY_SOCKET`` if set (systemd, or ``rasauv fleet up``).
     """
     config, base = load_emulate_config(config_path)
     clock = time.monotonic
     started = clock()
-    process = EmulatedProcess.from_config(config, base, lambda: (clock() - started) * config.time_factor)
+    try:
+        process = EmulatedProcess.from_config(config, base, lambda: (clock() - started) * config.time_factor)
+    except ConfigError as exc:  # a port taken, a Zenoh endpoint refused: name the file whose section it is
+        raise ConfigError(f"{Path(config_path)}: {exc}") from None
     for line in process.endpoints():
         announce(f"vehicle {config.vehicle_id}: {line}")
     stop = False
@@ -302,6 +359,8 @@ def serve(
         stop = True
 
     previous = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    notifier = SystemdNotifier.from_environ(log=lambda line: announce(f"vehicle {config.vehicle_id}: {line}"))
+    notifier.ready(f"vehicle {config.vehicle_id}: " + "; ".join(process.endpoints()))
     try:
         return run_realtime(
             _announcing(process, lambda line: announce(f"vehicle {config.vehicle_id}: {line}")),
@@ -312,6 +371,8 @@ def serve(
             config.time_factor,
         )
     finally:
+        notifier.stopping()
         for s, handler in previous.items():
             signal.signal(s, handler)
         process.close()
+        notifier.close()

@@ -10,6 +10,8 @@ vehicle ``r`` over the interval::
 with ``range_m`` the true 3-D distance at ``t0`` (a vehicle moves a few
 metres during a frame, under 1 % of a kilometre's delay).  At ``r`` it is:
 
+0. ``no_truth``: where ``s`` or ``r`` is at ``t0`` is not known (the real-time
+   channel has no recent true state of it, :mod:`vehicle_model.truth_feed`);
 1. ``surfaced``: ``s`` or ``r`` is at the surface at ``t0`` (a surfaced vehicle is off the link);
 2. ``range``: ``range_m > max_range_m`` (too weak to decode, and too weak to disturb anything);
 3. ``half_duplex``: ``r`` transmits during ``[arrival_s, end_s]`` (its transducer is busy);
@@ -119,10 +121,15 @@ class ChannelConfig:
 
 @dataclass(frozen=True)
 class VehicleTruth:
-    """What the channel needs of a vehicle's true state: where it is, and whether it is at the surface."""
+    """What the channel needs of a vehicle's true state: where it is, and whether it is at the surface.
+
+    ``known`` False: the channel does not know where the vehicle is (the real-time
+    fleet's emulator has not been heard lately); ``position_ned_m`` is then meaningless.
+    """
 
     position_ned_m: tuple[float, float, float]
     surfaced: bool = False
+    known: bool = True
 
 
 TruthAt = Callable[[int, float], VehicleTruth]
@@ -130,6 +137,7 @@ TruthAt = Callable[[int, float], VehicleTruth]
 
 
 class LossCause(StrEnum):
+    NO_TRUTH = "no_truth"
     SURFACED = "surfaced"
     RANGE = "range"
     HALF_DUPLEX = "half_duplex"
@@ -150,7 +158,8 @@ class Reception:
 
     ``loss`` is the cause it is lost for, None if delivered (at ``end_s``).
     Before :func:`final_loss`, only the causes known at transmission time are
-    set (surfaced, range); ``faded`` is the random draw.
+    set (no_truth, surfaced, range); ``faded`` is the random draw.  With
+    ``no_truth`` the range is NaN and the frame is taken to arrive at once.
     """
 
     transmission: Transmission
@@ -164,7 +173,7 @@ class Reception:
     @property
     def in_water(self) -> bool:
         """Whether the frame's energy reaches the receiver (and so can disturb another frame there)."""
-        return self.loss not in (LossCause.SURFACED, LossCause.RANGE)
+        return self.loss not in (LossCause.NO_TRUTH, LossCause.SURFACED, LossCause.RANGE)
 
 
 def _distance_m(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
@@ -187,10 +196,13 @@ def plan_receptions(
         if rid == transmission.source_id:
             continue
         receiver = truth_at(rid, t0)
-        range_m = _distance_m(source.position_ned_m, receiver.position_ned_m)
-        arrival_s = t0 + range_m / config.sound_speed_mps
         loss: LossCause | None = None
         faded = False
+        if not (source.known and receiver.known):
+            out.append(Reception(transmission, rid, math.nan, t0, t0 + air_s, faded, LossCause.NO_TRUTH))
+            continue
+        range_m = _distance_m(source.position_ned_m, receiver.position_ned_m)
+        arrival_s = t0 + range_m / config.sound_speed_mps
         if source.surfaced or receiver.surfaced:
             loss = LossCause.SURFACED
         elif range_m > config.max_range_m:
