@@ -825,6 +825,56 @@ def _add_emulate_parser(sub: _Subparsers) -> None:
     em.set_defaults(func=_cmd_emulate)
 
 
+def _cmd_channel(args: argparse.Namespace) -> int:
+    from autonomy.channel import DEFAULT_LISTEN, ChannelSettings, run_channel
+    from autonomy.scenario import DEFAULT_SCENARIO_FILE
+
+    settings = ChannelSettings(
+        scenario=Path(args.scenario) if args.scenario else DEFAULT_SCENARIO_FILE,
+        fleet=args.fleet,
+        listen=tuple(args.listen or [DEFAULT_LISTEN]),
+        connect=tuple(args.connect or []),
+        zenoh_config=Path(args.zenoh_config) if args.zenoh_config else shipped_file("config", "zenoh", "peer.json5"),
+        seed=args.seed,
+        report_every_s=args.report_every,
+        quiet=args.quiet,
+    )
+    run_channel(settings, duration_s=args.duration)
+    return 0
+
+
+def _add_channel_parser(sub: _Subparsers) -> None:
+    c = sub.add_parser(
+        "channel",
+        help="the acoustic channel of a real-time fleet: frames between the vehicles' Zenoh keys, "
+        "from the emulators' true positions",
+    )
+    c.add_argument("--scenario", help="scenario file: the vehicles and [comms] (default: the paper's)")
+    c.add_argument("--fleet", required=True, help="the fleet's name, the prefix of its Zenoh keys (rasauv/<fleet>/...)")
+    c.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to listen on, repeatable (default tcp/127.0.0.1:7447, where the shipped vehicles connect)",
+    )
+    c.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh endpoint to connect to, repeatable")
+    c.add_argument("--zenoh-config", help="Zenoh JSON5 config (default: the shipped config/zenoh/peer.json5)")
+    c.add_argument("--seed", type=int, help="seed of the random losses (default: the scenario's)")
+    c.add_argument(
+        "--report-every",
+        type=_number_in(1.0, 86400.0, "s"),
+        default=60.0,
+        help="a summary line this often, 1 to 86400 s (default 60)",
+    )
+    c.add_argument("--quiet", action="store_true", help="no line per reception, only the summaries")
+    c.add_argument(
+        "--duration",
+        type=_positive("the duration must be > 0 s"),
+        help="stop after this many seconds of wall time (default: until SIGTERM or Ctrl-C)",
+    )
+    c.set_defaults(func=_cmd_channel)
+
+
 def _cmd_daemon(args: argparse.Namespace) -> int:
     if args.check:
         from autonomy.daemon.check import check_daemon
@@ -865,6 +915,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_bench_parsers(sub)
     _add_tables_parsers(sub)
     _add_emulate_parser(sub)
+    _add_channel_parser(sub)
     _add_daemon_parser(sub)
     _add_log_parsers(sub)
     _add_sim_parser(sub)
