@@ -54,6 +54,8 @@ start is a :class:`~bridge.errors.RasauvError` (exit 2: the unit does not
 restart it); an unexpected exception in a tick stops the vehicle the same way
 and exits 1 (the unit restarts it, and it resumes).  Lines for people go to
 stderr (the journal); the systemd STATUS line says mode, position and health.
+Every acoustic frame sent and heard is in the flight log (``/acoustic/tx``,
+``/acoustic/rx``, :mod:`autonomy.daemon.acoustic_log`).
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ from pathlib import Path
 from types import FrameType
 
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
+from autonomy.daemon.acoustic_log import LoggedAcousticTransport
 from autonomy.daemon.config import DaemonConfig, load_daemon_config
 from autonomy.daemon.mission import DaemonMission, clear_upload, load_mission, load_upload, save_upload
 from autonomy.daemon.resume import (
@@ -472,7 +475,10 @@ class VehicleDaemon:
         schedule = TdmaSchedule.for_fleet(
             self.config.fleet_ids, acoustic.bitrate_bps, acoustic.frame_bytes, acoustic.max_range_m, epoch_s=-epoch
         )
-        modem = AcousticModem(self.id, self.acoustic, schedule, FrameCodec(acoustic.frame_bytes))
+        logged = LoggedAcousticTransport(
+            self.acoustic, self.log, self.id, FrameCodec(acoustic.frame_bytes), self._log_t
+        )  # every frame in and out in the flight log
+        modem = AcousticModem(self.id, logged, schedule, FrameCodec(acoustic.frame_bytes))
         setup = self.mission.setup(
             self.id,
             tuple(self.config.fleet_ids),
