@@ -875,6 +875,135 @@ def _add_channel_parser(sub: _Subparsers) -> None:
     c.set_defaults(func=_cmd_channel)
 
 
+def _say(line: str) -> None:
+    print(line, flush=True)
+
+
+def _cmd_fleet_up(args: argparse.Namespace) -> int:
+    import signal
+
+    from autonomy.fleet.launch import default_fleet_dir, start_fleet, stop_fleet, up_report, watch_fleet
+    from autonomy.fleet.plan import plan_fleet
+    from autonomy.lookup.spec import load_spec
+    from autonomy.lookup.store import default_table_dir
+    from autonomy.lookup.tables import ensure_tables
+    from autonomy.scenario import DEFAULT_SCENARIO_FILE
+
+    table_dir = default_table_dir(load_spec(DEFAULT_SPEC_FILE))
+    ensure_tables(DEFAULT_SPEC_FILE, table_dir, progress=True)  # once, here: not three daemons building at once
+    plan = plan_fleet(
+        Path(args.scenario) if args.scenario else DEFAULT_SCENARIO_FILE,
+        Path(args.dir) if args.dir else default_fleet_dir(),
+        table_dir,
+        vehicles=args.vehicles,
+        fleet=args.fleet,
+        start_in_s=args.start_in,
+    )
+    _say(f"fleet {plan.fleet}: {len(plan.vehicle_ids)} vehicles of {plan.scenario_source}, in {plan.directory}")
+    fleet = start_fleet(plan, _say, ready_timeout_s=args.ready_timeout)
+    for line in up_report(fleet):
+        _say(line)
+    if not args.foreground:
+        fleet.release()
+        return 0
+    stop: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: stop.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        _say("--foreground: Ctrl-C stops the fleet")
+        watch_fleet(fleet, lambda: bool(stop), _say)
+        code = stop_fleet(plan.directory, _say)
+        for child in fleet.children:
+            child.popen.wait()
+        return code
+    finally:
+        fleet.release()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _fleet_dir(args: argparse.Namespace) -> Path:
+    from autonomy.fleet.state import latest_fleet_dir
+
+    return Path(args.dir) if args.dir else latest_fleet_dir()
+
+
+def _cmd_fleet_down(args: argparse.Namespace) -> int:
+    from autonomy.fleet.launch import stop_fleet
+
+    return stop_fleet(_fleet_dir(args), _say, timeout_s=args.timeout)
+
+
+def _cmd_fleet_status(args: argparse.Namespace) -> int:
+    from datetime import UTC, datetime
+
+    from autonomy.fleet.state import load_fleet_state
+    from autonomy.fleet.status import fleet_processes, format_status, query_vehicles, status_dict
+
+    state = load_fleet_state(_fleet_dir(args))
+    processes = fleet_processes(state)
+    reports = query_vehicles(state.ground_stations, timeout_s=args.timeout)
+    now = datetime.now(UTC)
+    if args.json:
+        print(json.dumps(status_dict(state, processes, reports, now), indent=2))
+    else:
+        for line in format_status(state, processes, reports, now):
+            print(line)
+    healthy = all(p.pids for p in processes) and all(r.answered for r in reports.values())
+    return 0 if healthy else 1
+
+
+def _add_fleet_parsers(sub: _Subparsers) -> None:
+    fleet = sub.add_parser(
+        "fleet", help="a fleet on this machine: channel, emulators and daemons as processes on loopback"
+    )
+    fsub = fleet.add_subparsers(dest="fleet_action", required=True, metavar="ACTION")
+    up = fsub.add_parser(
+        "up",
+        help="start the channel, an emulator and a daemon per vehicle of a scenario; print where ground stations "
+        "connect; leave them running",
+    )
+    up.add_argument(
+        "scenario", nargs="?", help="scenario file (default: the paper's, config/scenarios/paper-fig6.toml)"
+    )
+    up.add_argument("--dir", help="fleet directory: configs, logs, flight logs, fleet.json (default runs/fleet-<time>)")
+    up.add_argument("--vehicles", type=_whole(1, 15), help="only the scenario's first N vehicles (default: all)")
+    up.add_argument("--fleet", help="the fleet's name, the prefix of its Zenoh keys (default: the scenario's name)")
+    up.add_argument(
+        "--start-in",
+        type=_number_in(0.0, 3600.0, "s"),
+        default=20.0,
+        help="the shared mission epoch, seconds from now, 0 to 3600: the vehicles start on their own then (default 20)",
+    )
+    up.add_argument(
+        "--ready-timeout",
+        type=_number_in(1.0, 3600.0, "s"),
+        help="how long the daemons may take to be READY, 1 to 3600 s (default 120)",
+    )
+    up.add_argument("--foreground", action="store_true", help="stay, report mode changes, stop the fleet on Ctrl-C")
+    up.set_defaults(func=_cmd_fleet_up)
+    down = fsub.add_parser("down", help="stop what `fleet up` started, by pid: daemons, emulators, then the channel")
+    down.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
+    down.add_argument(
+        "--timeout",
+        type=_number_in(0.0, 600.0, "s"),
+        default=15.0,
+        help="seconds to wait after SIGTERM before SIGKILL, 0 to 600 (default 15)",
+    )
+    down.set_defaults(func=_cmd_fleet_down)
+    status = fsub.add_parser(
+        "status", help="each process alive or not; each vehicle's mode, position and health over MAVLink"
+    )
+    status.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
+    status.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    status.add_argument(
+        "--timeout",
+        type=_number_in(0.5, 60.0, "s"),
+        default=3.0,
+        help="how long to wait for the vehicles' answers, 0.5 to 60 s (default 3)",
+    )
+    status.set_defaults(func=_cmd_fleet_status)
+
+
 def _cmd_daemon(args: argparse.Namespace) -> int:
     if args.check:
         from autonomy.daemon.check import check_daemon
@@ -917,6 +1046,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_emulate_parser(sub)
     _add_channel_parser(sub)
     _add_daemon_parser(sub)
+    _add_fleet_parsers(sub)
     _add_log_parsers(sub)
     _add_sim_parser(sub)
     return p

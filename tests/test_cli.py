@@ -36,6 +36,11 @@ def test_help_lists_the_subcommands(capsys: pytest.CaptureFixture[str]) -> None:
         ["tables", "build", "--help"],
         ["tables", "info", "--help"],
         ["tables", "verify", "--help"],
+        ["channel", "--help"],
+        ["fleet", "--help"],
+        ["fleet", "up", "--help"],
+        ["fleet", "down", "--help"],
+        ["fleet", "status", "--help"],
     ],
 )
 def test_every_subcommand_has_help(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:

@@ -374,6 +374,11 @@ ALL_COMMANDS = [
     ["tables", "build"],
     ["tables", "info"],
     ["tables", "verify"],
+    ["channel"],
+    ["fleet"],
+    ["fleet", "up"],
+    ["fleet", "down"],
+    ["fleet", "status"],
 ]
 
 
