@@ -221,3 +221,17 @@ def test_an_emulator_with_truth_publishes_its_true_state_over_zenoh(tmp_path: Pa
     assert sample is not None, "no truth sample within 5 s"
     assert (sample.north_m, sample.east_m) == pytest.approx((-15.0, -6.0), abs=0.1)  # paper-fig6's vehicle 2
     assert abs(sample.t_utc_s - time.time()) < 10.0 and not sample.surfaced
+
+
+def test_the_shipped_emulators_feed_the_channel_the_shipped_daemons_connect_to() -> None:
+    from autonomy.daemon.config import load_daemon_config
+
+    listens = set()
+    for n in (1, 2, 3):
+        emulate, _ = load_emulate_config(ROOT / "config" / "emulate" / f"vehicle-{n}.toml")
+        daemon = load_daemon_config(ROOT / "config" / "daemon" / f"vehicle-{n}.toml")
+        assert emulate.truth is not None
+        assert emulate.truth.fleet == daemon.fleet == "loopback"
+        assert emulate.truth.connect == daemon.acoustic.zenoh.connect == ["tcp/127.0.0.1:7447"]  # the channel's
+        listens |= {*emulate.truth.listen, *daemon.acoustic.zenoh.listen}
+    assert len(listens) == 6 and "tcp/127.0.0.1:7447" not in listens
