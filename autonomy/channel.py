@@ -127,7 +127,7 @@ def _summary(channel: ZenohAcousticChannel, table: TruthTable, tally: _Tally, ve
             truth.append(f"{vid} never heard")
             continue
         up = " surfaced" if s.surfaced else ""
-        truth.append(f"{vid} N {s.north_m:.0f} E {s.east_m:.0f}{up} {now - s.t_utc_s:.1f} s ago")
+        truth.append(f"{vid} N {round(s.north_m)} E {round(s.east_m)}{up} {now - s.t_utc_s:.1f} s ago")
     return (
         f"{c['tx.frame']} frames transmitted, {c['delivered']} receptions delivered ({delivered or 'none'}), "
         f"lost: {lost_text}; truth: {'; '.join(truth)}"
