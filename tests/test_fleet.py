@@ -17,6 +17,7 @@ import math
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -35,8 +36,8 @@ from test_mavproxy_interop import Process as GroundStation
 from autonomy.cli import main
 from autonomy.daemon.config import load_daemon_config
 from autonomy.emulate import load_emulate_config
-from autonomy.fleet.launch import child_environment, default_fleet_dir, stop_fleet
-from autonomy.fleet.plan import FleetPlan, Role, plan_fleet, write_fleet
+from autonomy.fleet.launch import FleetError, child_environment, default_fleet_dir, start_fleet, stop_fleet
+from autonomy.fleet.plan import FleetPlan, Role, free_ports, plan_fleet, write_fleet
 from autonomy.fleet.procs import command_line, instances
 from autonomy.fleet.state import FleetState, ProcessRecord, latest_fleet_dir, load_fleet_state, save_fleet_state
 from autonomy.fleet.status import fleet_processes, format_status, query_vehicles
@@ -519,3 +520,28 @@ def test_every_flight_log_reads_back_and_the_killed_one_ends_within_a_second_of_
     with FlightLogReader(restarted) as reader:
         list(reader.messages())
     assert reader.complete
+
+
+@pytest.mark.slow
+def test_a_process_that_cannot_start_fails_up_naming_it_and_its_log_and_nothing_is_left_running(
+    tmp_path: Path,
+) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = int(taken.getsockname()[1])
+
+        def ports(udp: int, tcp: int) -> tuple[list[int], list[int]]:
+            u, t = free_ports(udp, tcp)
+            return [u[0], port, *u[2:]], t  # vehicle 1's ground-station port is someone else's
+
+        plan = plan_fleet(PAPER, tmp_path / "fleet", TABLES, vehicles=1, start_in_s=30.0, ports=ports)
+        said: list[str] = []
+        with pytest.raises(FleetError) as failed:
+            start_fleet(plan, said.append)
+    message = str(failed.value)
+    assert re.search(r"daemon-1 exited with 2 before it was ready; its log .*logs/daemon-1\.log ends:", message)
+    assert re.search(rf"\| rasauv: error: .*daemon\.toml: \[gcs\] udp transport: cannot bind .*:{port}", message)
+    state = load_fleet_state(plan.directory)
+    assert state.phase == "failed" and [p.name for p in state.processes] == ["channel", "emulator-1", "daemon-1"]
+    assert [pid for rec in state.processes for pid in instances(rec.argv)] == []
+    assert any(s.startswith("channel (pid") for s in said)
