@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import subprocess
@@ -21,6 +22,8 @@ from bridge.acoustic.messages import NavMessage, ObstacleMessage
 from bridge.acoustic.transport import (
     ZenohAcousticTransport,
     ZenohLinkConfig,
+    decode_travel_time,
+    encode_travel_time,
     open_zenoh_session,
     rx_key,
     tx_key,
@@ -172,3 +175,11 @@ def test_the_shipped_peer_config_loads() -> None:
 def test_a_bad_endpoint_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="cannot open the Zenoh session"):
         open_zenoh_session(ZenohLinkConfig(listen=["nonsense/127.0.0.1:1"]))
+
+
+def test_a_deliverys_travel_time_attachment_is_used_only_when_it_is_a_time() -> None:
+    assert decode_travel_time(encode_travel_time(0.0125)) == 0.0125
+    assert decode_travel_time(None) is None
+    assert decode_travel_time(b"\x00" * 4) is None
+    assert decode_travel_time(encode_travel_time(-1.0)) is None
+    assert decode_travel_time(encode_travel_time(math.nan)) is None

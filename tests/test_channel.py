@@ -81,6 +81,7 @@ def test_frames_reach_the_vehicles_whose_true_positions_are_known_and_no_other(t
                 pub.put(TruthSample(vid, time.time(), 10.0 * vid, 0.0).encode())
 
         heard: dict[int, list[bytes]] = {1: [], 2: [], 3: []}
+        travel: list[float | None] = []
         deadline = time.monotonic() + 10.0
         sent = False
         while time.monotonic() < deadline and not heard[2]:
@@ -91,7 +92,9 @@ def test_frames_reach_the_vehicles_whose_true_positions_are_known_and_no_other(t
                 modems[3].send(b"from 3", 0.0)
                 sent = True
             for vid, modem in modems.items():
-                heard[vid].extend(a.frame for a in modem.receive())
+                arrivals = modem.receive()
+                heard[vid].extend(a.frame for a in arrivals)
+                travel.extend(a.travel_time_s for a in arrivals)
             time.sleep(0.05)
         time.sleep(0.3)
         for vid, modem in modems.items():
@@ -104,6 +107,7 @@ def test_frames_reach_the_vehicles_whose_true_positions_are_known_and_no_other(t
         if session is not None:
             session.close()  # type: ignore[no-untyped-call]
     assert heard == {1: [], 2: [b"from 1"], 3: []}
+    assert travel == [pytest.approx(10.0 / 1500.0, abs=1e-3)]  # 10 m apart: the time a synchronised modem measures
     counters = result[0]
     assert counters["link.delivered.1-2"] == 1
     assert counters["link.lost.no_truth.1-3"] == 1

@@ -235,3 +235,4 @@ def test_the_shipped_emulators_feed_the_channel_the_shipped_daemons_connect_to()
         assert emulate.truth.connect == daemon.acoustic.zenoh.connect == ["tcp/127.0.0.1:7447"]  # the channel's
         listens |= {*emulate.truth.listen, *daemon.acoustic.zenoh.listen}
     assert len(listens) == 6 and "tcp/127.0.0.1:7447" not in listens
+

@@ -48,7 +48,13 @@ import numpy as np
 import zenoh
 
 from bridge.acoustic.mac import SOUND_SPEED_MPS
-from bridge.acoustic.transport import MemoryAcousticTransport, rx_key, tx_wildcard, vehicle_of_tx_key
+from bridge.acoustic.transport import (
+    MemoryAcousticTransport,
+    encode_travel_time,
+    rx_key,
+    tx_wildcard,
+    vehicle_of_tx_key,
+)
 from bridge.errors import InputError
 
 __all__ = [
@@ -375,11 +381,13 @@ class ZenohAcousticChannel:
     """The channel between the fleet's Zenoh keys, for the real-time fleet (one per fleet process).
 
     Subscribes ``rasauv/<fleet>/acoustic/tx/*`` and publishes each delivered
-    frame on ``rx/<receiver>``.  A frame's start time is ``clock()`` when it
-    arrives (called on a Zenoh thread: the clock must be thread-safe, as
-    ``time.monotonic`` is); :meth:`advance` (or :meth:`serve` on a thread of
-    the caller's) decides and publishes.  A frame from a vehicle not in the
-    fleet is counted ``drop.unknown_source``.
+    frame on ``rx/<receiver>``, with its one-way travel time (arrival less
+    start, what a modem on a synchronised clock measures) as the attachment.
+    A frame's start time is ``clock()`` when it arrives (called on a Zenoh
+    thread: the clock must be thread-safe, as ``time.monotonic`` is);
+    :meth:`advance` (or :meth:`serve` on a thread of the caller's) decides and
+    publishes.  A frame from a vehicle not in the fleet is counted
+    ``drop.unknown_source``.
     """
 
     def __init__(
@@ -421,7 +429,8 @@ class ZenohAcousticChannel:
         decided = self.runner.advance(now)
         for r in decided:
             if r.loss is None and not self._closed:
-                self._publishers[r.receiver_id].put(r.transmission.frame)
+                travel_time_s = r.arrival_s - r.transmission.start_s
+                self._publishers[r.receiver_id].put(r.transmission.frame, attachment=encode_travel_time(travel_time_s))
         return decided
 
     def serve(self, stop: threading.Event, period_s: float = 0.005) -> None:

@@ -9,8 +9,11 @@ publishes what it transmits and takes what the channel delivers to it:
   ``rasauv/<fleet>/acoustic/rx/<id>``; the channel's bridge subscribes
   ``rasauv/<fleet>/acoustic/tx/*`` and publishes on every ``rx/<id>``.  The
   payload is the frame's bytes, nothing else: what a real modem would put in
-  the water.  Sessions are peers with explicit loopback endpoints and
-  multicast scouting off (``config/zenoh/peer.json5``).
+  the water.  A delivery carries, as its Zenoh attachment, the one-way travel
+  time the receiving modem would measure on a synchronised clock
+  (:func:`encode_travel_time`: 8 bytes, little-endian float64 seconds).
+  Sessions are peers with explicit loopback endpoints and multicast
+  scouting off (``config/zenoh/peer.json5``).
 - Memory (:class:`MemoryAcousticTransport`): the same interface for the
   lockstep simulator, whose channel runner takes the sent frames with their
   times and delivers into the inbox.
@@ -21,8 +24,10 @@ queue and :meth:`receive` drains it, so the modem runs on the caller's thread.
 
 from __future__ import annotations
 
+import math
 import queue
 import re
+import struct
 from collections import deque
 from pathlib import Path
 from typing import Literal, NamedTuple, Protocol, Self
@@ -41,6 +46,8 @@ __all__ = [
     "MemoryAcousticTransport",
     "ZenohAcousticTransport",
     "ZenohLinkConfig",
+    "decode_travel_time",
+    "encode_travel_time",
     "open_zenoh_session",
     "rx_key",
     "tx_key",
@@ -61,8 +68,8 @@ class Arrival(NamedTuple):
     Modems on synchronised clocks (a PPS-disciplined clock, as WHOI's
     Micro-Modem uses for one-way travel-time navigation) time each frame's
     arrival against its known transmission start: range = c x travel time.
-    None where the modem did not measure it (over Zenoh the channel process
-    does not attach it yet).
+    None where the modem did not measure it (a delivery without the channel's
+    attachment, or with one that is not a finite time >= 0).
     """
 
     frame: bytes
@@ -96,6 +103,22 @@ def rx_key(fleet: str, vehicle_id: int) -> str:
 
 def tx_wildcard(fleet: str) -> str:
     return f"rasauv/{_checked_fleet(fleet)}/acoustic/tx/*"
+
+
+_TRAVEL_TIME = struct.Struct("<d")
+
+
+def encode_travel_time(travel_time_s: float) -> bytes:
+    """A delivery's attachment: the one-way travel time, s, as a little-endian float64."""
+    return _TRAVEL_TIME.pack(travel_time_s)
+
+
+def decode_travel_time(data: bytes | None) -> float | None:
+    """The travel time of an attachment, or None: none, not 8 bytes, or not a finite time >= 0 (then unused)."""
+    if data is None or len(data) != _TRAVEL_TIME.size:
+        return None
+    (value,) = _TRAVEL_TIME.unpack(data)
+    return value if math.isfinite(value) and value >= 0.0 else None
 
 
 def vehicle_of_tx_key(key: str) -> int | None:
@@ -214,7 +237,7 @@ class ZenohAcousticTransport:
         self.vehicle_id = vehicle_id
         self._session = session
         self._owns_session = owns_session
-        self._frames: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._frames: queue.SimpleQueue[Arrival] = queue.SimpleQueue()
         self._publisher = session.declare_publisher(tx_key(fleet, vehicle_id))
         self._subscriber = session.declare_subscriber(rx_key(fleet, vehicle_id), self._on_sample)
         self._closed = False
@@ -223,7 +246,9 @@ class ZenohAcousticTransport:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         # On a Zenoh thread: hand the bytes over, nothing else.
-        self._frames.put(sample.payload.to_bytes())
+        attachment = sample.attachment
+        travel = decode_travel_time(None if attachment is None else attachment.to_bytes())
+        self._frames.put(Arrival(sample.payload.to_bytes(), travel))
 
     def send(self, frame: bytes, t_s: float) -> None:
         if not self._closed:
@@ -234,7 +259,7 @@ class ZenohAcousticTransport:
         out: list[Arrival] = []
         while True:
             try:
-                out.append(Arrival(self._frames.get_nowait()))
+                out.append(self._frames.get_nowait())
             except queue.Empty:
                 self.frames_received += len(out)
                 return out
