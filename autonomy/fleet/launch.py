@@ -40,7 +40,7 @@ from typing import IO
 from autonomy.fleet.notify import NotifySocket
 from autonomy.fleet.plan import FleetPlan, ProcessSpec, Role, write_fleet
 from autonomy.fleet.procs import stop_processes, view
-from autonomy.fleet.state import FleetState, ProcessRecord, load_fleet_state, save_fleet_state
+from autonomy.fleet.state import FleetPhase, FleetState, ProcessRecord, load_fleet_state, save_fleet_state
 from bridge.errors import RasauvError
 
 __all__ = [
@@ -132,7 +132,7 @@ class RunningFleet:
     state: FleetState
     children: list[_Child] = field(default_factory=list)
 
-    def save(self, phase: str) -> None:
+    def save(self, phase: FleetPhase) -> None:
         self.state = self.state.model_copy(update={"phase": phase, "processes": [c.record for c in self.children]})
         save_fleet_state(self.state, self.plan.directory)
 

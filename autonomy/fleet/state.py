@@ -22,7 +22,15 @@ from autonomy.fleet.plan import STATE_FILE, Role
 from bridge.errors import ConfigError
 from bridge.tomlconfig import format_validation_error
 
-__all__ = ["FLEET_GLOB", "FleetState", "ProcessRecord", "latest_fleet_dir", "load_fleet_state", "save_fleet_state"]
+__all__ = [
+    "FLEET_GLOB",
+    "FleetPhase",
+    "FleetState",
+    "ProcessRecord",
+    "latest_fleet_dir",
+    "load_fleet_state",
+    "save_fleet_state",
+]
 
 FLEET_GLOB = "fleet-*"
 """The fleets ``up`` makes under ``runs/`` without ``--dir``; ``down`` and ``status`` default to the latest."""
