@@ -362,13 +362,16 @@ fleet = {_q(plan.fleet)}
 fleet_ids = [{ids}]
 table_dir = {_q(plan.table_dir)}
 
+# The emulated board (emulate.toml binds it).
 [board.mavlink]
-peer = "{HOST}:{p.board_udp}"                 # the emulated board (emulate.toml)
+peer = "{HOST}:{p.board_udp}"
 
+# The ground station: mavproxy.py --master=udpout:{HOST}:{p.gcs_udp}
 [gcs]
-bind = "{HOST}:{p.gcs_udp}"                   # mavproxy.py --master=udpout:{HOST}:{p.gcs_udp}
+bind = "{HOST}:{p.gcs_udp}"
 
-[acoustic]                                    # the scenario's [comms]
+# The scenario's [comms]; the channel process is where every vehicle connects.
+[acoustic]
 bitrate_bps = {comms.bitrate_bps!r}
 frame_bytes = {comms.frame_bytes}
 max_range_m = {comms.max_range_m!r}
@@ -376,8 +379,9 @@ max_range_m = {comms.max_range_m!r}
 [acoustic.zenoh]
 config_file = {_q(DEFAULT_ZENOH_CONFIG)}
 listen = ["tcp/{HOST}:{p.daemon_zenoh_tcp}"]
-connect = [{_q(plan.channel_endpoint)}]       # the channel process
+connect = [{_q(plan.channel_endpoint)}]
 
+# The fleet's shared epoch: every vehicle starts the mission on its own then.
 [mission]
 file = "../scenario.toml"
 epoch_utc = {_epoch_text(plan)}
@@ -399,8 +403,9 @@ def emulator_config_text(plan: FleetPlan, vehicle_id: int) -> str:
 vehicle_id = {vehicle_id}
 scenario = "../scenario.toml"
 
+# The daemon's board link talks to it.
 [board.mavlink]
-bind = "{HOST}:{p.board_udp}"                 # the daemon's board link talks to it
+bind = "{HOST}:{p.board_udp}"
 
 # The true state, for the channel only (simulation; no daemon reads it): rasauv/{plan.fleet}/truth/{vehicle_id}
 [truth]
