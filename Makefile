@@ -29,8 +29,9 @@ lint: $(BIN)/.installed
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# Two workers for the two cores of CI (pytest-xdist); the wall-clock tests share one (tests/conftest.py).
 test: lint $(BIN)/.mavproxy
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n 2 --dist loadgroup
 
 bench: $(BIN)/.installed
 	$(BIN)/rasauv bench model
