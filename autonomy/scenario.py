@@ -17,7 +17,7 @@ from pydantic import Field, model_validator
 
 from bridge.errors import ConfigError
 from bridge.shipped import shipped_file
-from bridge.tomlconfig import FileSection, key_error, load_toml
+from bridge.tomlconfig import FileSection, Finite, key_error, load_toml
 from vehicle_model import Circle, CurrentField, Polygon, VehicleState, World
 
 __all__ = [
@@ -37,7 +37,6 @@ __all__ = [
 DEFAULT_SCENARIO_FILE = shipped_file("config", "scenarios", "paper-fig6.toml")
 """The paper's mission: the checkout's ``config/scenarios/paper-fig6.toml``, or the installed copy."""
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 # TOML has arrays, not tuples: fixed-length lists, strict on the element type.
 PointNE = Annotated[list[Finite], Field(min_length=2, max_length=2)]

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from pydantic_core import PydanticCustomError
 
 from bridge.errors import ConfigError
@@ -39,6 +39,9 @@ def key_error(key: str, text: str) -> PydanticCustomError:
 
 
 M = TypeVar("M", bound=BaseModel)
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+"""A float field that refuses NaN and infinities (TOML and JSON both can spell them)."""
 
 
 def _shown(value: Any, limit: int = 80) -> str:

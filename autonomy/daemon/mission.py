@@ -43,7 +43,7 @@ from autonomy.vehicle import VehicleSetup
 from bridge.acoustic.messages import FormationPattern
 from bridge.errors import ConfigError
 from bridge.mavlink.mission import Mission
-from bridge.tomlconfig import format_validation_error
+from bridge.tomlconfig import Finite, format_validation_error
 from vehicle_model import VehicleParams
 
 __all__ = ["UPLOAD_FILE", "DaemonMission", "clear_upload", "load_mission", "load_upload", "save_upload"]
@@ -189,8 +189,6 @@ def load_mission(config: DaemonConfig) -> DaemonMission:
 
 
 # ------------------------------------------------------------------ an uploaded path, kept over restarts
-
-Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class _UploadFile(BaseModel):

@@ -57,7 +57,7 @@ from autonomy.vehicle import VehicleLoop
 from bridge.acoustic.messages import FormationPattern
 from bridge.errors import ConfigError
 from bridge.records import MissionMode
-from bridge.tomlconfig import format_validation_error
+from bridge.tomlconfig import Finite, format_validation_error
 
 __all__ = [
     "ESTIMATE_FILE",
@@ -200,9 +200,6 @@ class SavedEstimate:
     t_s: float
     x: tuple[float, ...]
     p: tuple[float, ...]
-
-
-Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class _EstimateFile(BaseModel):

@@ -55,7 +55,7 @@ from autonomy.obstacles.map import MappedObstacle
 from bridge.acoustic.messages import FormationPattern
 from bridge.errors import ConfigError, InputError
 from bridge.records import MissionMode
-from bridge.tomlconfig import format_validation_error
+from bridge.tomlconfig import Finite, format_validation_error
 
 __all__ = [
     "SNAPSHOT_FILE",
@@ -124,7 +124,6 @@ class MissionSnapshot:
 _MODES = ", ".join(MissionMode.__members__)
 _PATTERNS = ", ".join(p.lower() for p in FormationPattern.__members__)
 VehicleId = Annotated[int, Field(ge=1, le=15)]
-Finite = Annotated[float, Field(allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0)]
 
 
