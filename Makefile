@@ -30,7 +30,10 @@ lint: $(BIN)/.installed
 	$(BIN)/mypy
 
 # Two workers for the two cores of CI (pytest-xdist); the wall-clock tests share one (tests/conftest.py).
+# The tables are built first, once: a daemon started by a test on a fresh clone would otherwise build
+# them itself (a minute) while the test waits for it to be ready.
 test: lint $(BIN)/.mavproxy
+	$(BIN)/rasauv tables verify tables/remus100 || $(BIN)/rasauv tables build
 	$(BIN)/pytest -q -n 2 --dist loadgroup
 
 bench: $(BIN)/.installed
