@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from autonomy.daemon import state as state_module
+from autonomy.daemon import files as files_module
 from autonomy.daemon.state import (
     SNAPSHOT_FILE,
     MissionSnapshot,
@@ -147,7 +147,7 @@ def test_a_crash_before_the_rename_leaves_the_old_snapshot(tmp_path: Path, monke
     def power_cut(src: object, dst: object) -> None:
         raise OSError(5, "Input/output error")
 
-    monkeypatch.setattr(state_module.os, "replace", power_cut)
+    monkeypatch.setattr(files_module.os, "replace", power_cut)
     with pytest.raises(OSError, match="Input/output"):
         save_snapshot(tmp_path, dataclasses.replace(SNAP, mode=MissionMode.ABORT))
     monkeypatch.undo()
@@ -182,7 +182,7 @@ def test_every_write_is_flushed_to_disk_file_and_directory(tmp_path: Path, monke
         synced.append(os.path.isdir(f"/proc/self/fd/{fd}"))
         real_fsync(fd)
 
-    monkeypatch.setattr(state_module.os, "fsync", recording_fsync)
+    monkeypatch.setattr(files_module.os, "fsync", recording_fsync)
     save_snapshot(tmp_path, SNAP)
     assert synced == [False, True]  # the temporary file, then the directory after the rename
 

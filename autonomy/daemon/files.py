@@ -1,4 +1,5 @@
-"""Replacing a small file so that a crash leaves the old content or the new, never a mixture."""
+"""The daemon's small state files: read one that may not exist yet, replace one so that a crash leaves
+the old content or the new, never a mixture."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["replace_file"]
+from bridge.errors import ConfigError
+
+__all__ = ["read_state_file", "replace_file"]
 
 
 def replace_file(path: Path, data: bytes, *, durable: bool) -> None:
@@ -38,3 +41,13 @@ def replace_file(path: Path, data: bytes, *, durable: bool) -> None:
             os.fsync(dir_fd)
         finally:
             os.close(dir_fd)
+
+
+def read_state_file(path: Path, what: str) -> bytes | None:
+    """The bytes of ``path``; None when there is none (nothing saved yet); ConfigError naming it when unreadable."""
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read {what}: {exc.strerror}") from None

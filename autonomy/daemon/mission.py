@@ -34,7 +34,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from autonomy.control.config import ControllerSettings
 from autonomy.daemon.config import DaemonConfig
-from autonomy.daemon.files import replace_file
+from autonomy.daemon.files import read_state_file, replace_file
 from autonomy.daemon.state import MissionSnapshot
 from autonomy.formation import Pattern
 from autonomy.lookup.tables import LookupTables
@@ -235,12 +235,9 @@ def load_upload(state_dir: Path, vehicle_id: int, mission: DaemonMission) -> Dae
     the daemon then flies the mission file's path and says why.
     """
     path = state_dir / UPLOAD_FILE
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    data = read_state_file(path, "the uploaded path")
+    if data is None:
         return None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the uploaded path: {exc.strerror}") from None
     try:
         raw = json.loads(data)
         version = raw.get("schema_version") if isinstance(raw, dict) else None

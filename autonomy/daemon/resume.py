@@ -45,7 +45,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from autonomy.daemon.files import replace_file
+from autonomy.daemon.files import read_state_file, replace_file
 from autonomy.daemon.state import MissionSnapshot
 from autonomy.estimation.ekf import NavigationEkf
 from autonomy.estimation.process import N_STATES
@@ -236,12 +236,9 @@ def load_estimate(state_dir: Path, vehicle_id: int, epoch_utc_s: float, t_s: flo
     A damaged file is a ConfigError (the caller reports it and uses the slot prior).
     """
     path = state_dir / ESTIMATE_FILE
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    data = read_state_file(path, "the saved estimate")
+    if data is None:
         return None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the saved estimate: {exc.strerror}") from None
     try:
         saved = _EstimateFile.model_validate_json(data)
     except ValidationError as exc:

@@ -42,8 +42,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
@@ -51,6 +49,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
+from autonomy.daemon.files import read_state_file, replace_file
 from autonomy.obstacles.map import MappedObstacle
 from bridge.acoustic.messages import FormationPattern
 from bridge.errors import ConfigError, InputError
@@ -280,38 +279,11 @@ def _on_disk(path: Path) -> Any:
         return None
 
 
-def _fsync_directory(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _remove_stale_temporaries(directory: Path, keep: Path) -> None:
+def _remove_stale_temporaries(directory: Path) -> None:
     """Temporary files an interrupted write left behind (a crash runs no cleanup)."""
     for p in directory.glob(f"{_TEMP_PREFIX}*{_TEMP_SUFFIX}"):
-        if p != keep:
-            with contextlib.suppress(OSError):
-                p.unlink()
-
-
-def _write_atomically(directory: Path, name: str, data: bytes) -> None:
-    """Temporary file in the same directory, write, flush, fsync, os.replace, fsync the directory."""
-    fd, temp_name = tempfile.mkstemp(prefix=_TEMP_PREFIX, suffix=_TEMP_SUFFIX, dir=directory)
-    temp = Path(temp_name)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        _remove_stale_temporaries(directory, keep=temp)
-        os.replace(temp, directory / name)
-    except BaseException:
         with contextlib.suppress(OSError):
-            temp.unlink()
-        raise
-    _fsync_directory(directory)
+            p.unlink()
 
 
 def save_snapshot(directory: Path | str, snap: MissionSnapshot, *, progress_resolution_m: float = 1.0) -> bool:
@@ -339,7 +311,8 @@ def save_snapshot(directory: Path | str, snap: MissionSnapshot, *, progress_reso
         raise InputError(f"save_snapshot: not written, it would not load: {detail}") from None
     directory.mkdir(parents=True, exist_ok=True)
     data = json.dumps(record, indent=1, allow_nan=False).encode() + b"\n"
-    _write_atomically(directory, SNAPSHOT_FILE, data)
+    _remove_stale_temporaries(directory)
+    replace_file(directory / SNAPSHOT_FILE, data, durable=True)  # its temporaries are the ones removed above
     return True
 
 
@@ -353,12 +326,9 @@ def load_snapshot(directory: Path | str, vehicle_id: int | None = None) -> Missi
     copied, or a config's id changed).
     """
     path = Path(directory) / SNAPSHOT_FILE
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
+    data = read_state_file(path, "the mission snapshot")
+    if data is None:
         return None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the mission snapshot: {exc.strerror}") from None
     try:
         raw = json.loads(data.decode("utf-8"))
     except UnicodeDecodeError as exc:
