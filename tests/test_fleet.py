@@ -376,7 +376,8 @@ def _cli(*args: str, timeout_s: float = 180.0) -> subprocess.CompletedProcess[st
 
 def _fly(tmp_path: Path) -> Iterator[Flight]:
     directory = tmp_path / "fleet"
-    up = _cli("fleet", "up", "--dir", str(directory), "--start-in", "12")
+    # The command's default margin: under `pytest -n 2` the other worker's simulations slow the start-up.
+    up = _cli("fleet", "up", "--dir", str(directory), "--start-in", "20")
     assert up.returncode == 0, up.stdout + up.stderr
     up_at = time.monotonic()
     flight = Flight(directory, up, load_fleet_state(directory))
