@@ -77,6 +77,9 @@ GOAL_RADIUS_M = 50.0
 """'Near the last waypoint', for the track's nearest point on the path: the formation's extent, with room."""
 CONTACT_M = 1.0
 """Two vehicles at the same depth closer than this (a REMUS 100 is 1.6 m long, 0.19 m across) collide."""
+VERTICAL_CLEAR_M = 1.5
+"""Two vehicles this far apart in depth pass one above the other: the hull's 0.19 m and each one's depth
+keeping (+-0.5 m), with room.  A vehicle rising to the surface is at its depth for the first of it."""
 
 
 @dataclass
@@ -102,7 +105,8 @@ class _Vehicle:
     log_paths: list[Path] = field(default_factory=list)
     ticks: list[VehicleTick | None] = field(default_factory=list)
     truth: list[tuple[float, float, float]] = field(default_factory=list)  # (t, north, east)
-    submerged: list[bool] = field(default_factory=list)
+    depth_m: list[float] = field(default_factory=list)
+    """The emulator's nominal depth at each tick (the mission depth, 0 at the surface, linear between)."""
     mode_changes: list[tuple[float, MissionMode, FormationPattern]] = field(default_factory=list)
     """The mode changes of its earlier daemons (the running one's are its loop's)."""
     failsafe_actions: list[FailsafeAction] = field(default_factory=list)
@@ -371,9 +375,10 @@ def _restarted_loop(
       vehicle follows the fleet's next new one.  Scheduled surfacings already
       past at ``t_s`` are dropped (a fresh daemon cannot tell whether they
       were flown).
-    - Acoustic sequence numbers start at 0 again (a fresh modem driver), and
-      the depth state is taken as submerged (the board does not surface on its
-      own; a crash at the surface would need the board's state re-announced).
+    - Acoustic sequence numbers start at 0 again (a fresh modem driver).  The
+      depth state is the board's: it reports it once a second, and by then
+      it has given the stopped vehicle up to its buoyancy, so the loop finds
+      it rising (or up, after a long gap) and dives back to fly its mission.
 
     With the mission snapshot its predecessor persisted (``snapshot``, as the
     daemon's :func:`autonomy.daemon.resume.resume_loop` takes it) the mission
@@ -487,7 +492,16 @@ class _Crashes:
                 str(o.vid): o.counters("acoustic").get("tx.mode", 0) - mode_tx[o.vid] for o in vehicles if o is not v
             },
             "log_files": [p.name for p in v.log_paths],
+            "surfaced_at_s": _surfaced_between(v, record["active_from_s"], t_s),
         }
+
+
+def _surfaced_between(v: _Vehicle, from_s: float, to_s: float) -> float | None:
+    """The first tick in [from_s, to_s] at which the vehicle was at the surface (its board let it rise)."""
+    for (t, _, _), depth in zip(v.truth, v.depth_m, strict=True):
+        if from_s <= t <= to_s and depth == 0.0:
+            return t
+    return None
 
 
 def _acoustic_noise(plan: FaultPlan, channel: MemoryAcousticChannel, decided: list[Reception], t_s: float) -> None:
@@ -535,7 +549,7 @@ def run_scenario(
                     v.ticks.append(v.loop.tick(t))
                 s = v.emulator.state
                 v.truth.append((t, s.x_m, s.y_m))
-                v.submerged.append(v.emulator.depth_state is DepthState.SUBMERGED)
+                v.depth_m.append(v.emulator.nominal_depth_m)
             running = [v.loop for v in vehicles if v.loop is not None]
             if all(loop.mode is MissionMode.RECOVERY for loop in running) and not crashes.pending_restart(vehicles):
                 break
@@ -686,8 +700,8 @@ def _summary(
                 va, vb = vehicles[a], vehicles[b]
                 _, xa, ya = va.truth[i]
                 _, xb, yb = vb.truth[i]
-                if va.submerged[i] != vb.submerged[i]:
-                    continue  # one at (or on its way to) the surface, one at depth: they pass one above the other
+                if abs(va.depth_m[i] - vb.depth_m[i]) >= VERTICAL_CLEAR_M:
+                    continue  # one above the other: they pass
                 d = math.hypot(xa - xb, ya - yb)
                 separation = min(separation, d)
                 if d < CONTACT_M and (a, b) not in touching:

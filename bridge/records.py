@@ -109,7 +109,7 @@ class ActuatorFrame:
 
 @dataclass(frozen=True)
 class DepthStateFrame:
-    """Reported on every change of :class:`DepthState`."""
+    """Reported on every change of :class:`DepthState`, and once a second (the board's status)."""
 
     t_s: float
     state: DepthState

@@ -148,6 +148,37 @@ def test_a_silent_autonomy_from_power_up_still_gets_the_safe_state(rig: Rig) -> 
     assert all(ActuatorFault.COMMAND_TIMEOUT in f.faults for f in rig.actuator_frames(after_s=1.05))
 
 
+def _changes(states: list[DepthState]) -> list[DepthState]:
+    """The depth states as they changed, without the once-a-second repeats."""
+    return [s for i, s in enumerate(states) if i == 0 or s is not states[i - 1]]
+
+
+def test_a_board_that_loses_its_autonomy_gives_the_vehicle_up_to_its_buoyancy(params: VehicleParams) -> None:
+    rig = Rig(params, buoyant_ascent_time_s=20.0)
+    rig.run(3.0, command=(1500.0, 0.0))
+    rig.run(30.0)  # the autonomy falls silent at 3 s; the board times out at 4 s
+    changes = [(t, f.state) for t, f in rig.frames if isinstance(f, DepthStateFrame)]
+    assert _changes([s for _, s in changes]) == [DepthState.SUBMERGED, DepthState.SURFACING, DepthState.SURFACED]
+    surfaced_t = next(t for t, s in changes if s is DepthState.SURFACED)
+    assert surfaced_t == pytest.approx(4.0 + 20.0, abs=0.1)
+    assert rig.board.counters["depth_requests"] == 0  # nobody asked: the board did it
+
+
+def test_a_board_never_commanded_holds_the_vehicle_where_it_was_launched(params: VehicleParams) -> None:
+    rig = Rig(params, buoyant_ascent_time_s=5.0)
+    rig.run(20.0)
+    assert rig.board.timed_out and rig.emu.depth_state is DepthState.SUBMERGED
+
+
+def test_a_restarted_autonomy_learns_the_depth_state_within_a_second(params: VehicleParams) -> None:
+    rig = Rig(params, surfacing_time_s=2.0)
+    rig.wire.send(DepthRequest(0.0, surface=True))
+    rig.run(10.0, command=(1000.0, 0.0))
+    rig.frames.clear()
+    rig.run(11.0, command=(1000.0, 0.0))
+    assert [f.state for _, f in rig.frames if isinstance(f, DepthStateFrame)] == [DepthState.SURFACED]
+
+
 def test_depth_requests_and_heartbeats_over_the_wire(params: VehicleParams) -> None:
     rig = Rig(params, surfacing_time_s=2.0, diving_time_s=1.0)
     rig.wire.send(AutonomyHeartbeat(0.0, MissionMode.LOITER, armed=True))
@@ -155,7 +186,7 @@ def test_depth_requests_and_heartbeats_over_the_wire(params: VehicleParams) -> N
     rig.run(4.0, command=(1000.0, 0.0))
     assert rig.board.last_heartbeat is not None and rig.board.last_heartbeat.mode is MissionMode.LOITER
     states = [f.state for _, f in rig.frames if isinstance(f, DepthStateFrame)]
-    assert states == [DepthState.SURFACING, DepthState.SURFACED]
+    assert _changes(states) == [DepthState.SURFACING, DepthState.SURFACED]
     assert any(isinstance(f, GpsFrame) for _, f in rig.frames)
     assert rig.wire.last_ack is not None and rig.wire.last_ack.result == 0
     rig.wire.send(DepthRequest(rig.clock.t_s, surface=False))

@@ -39,6 +39,11 @@ def _drive(emu: EmulatedVehicle, until_s: float, rudder_rad: float = 0.05) -> li
     return frames
 
 
+def _changes(states: list[DepthState]) -> list[DepthState]:
+    """The depth states as they changed, without the once-a-second repeats."""
+    return [s for i, s in enumerate(states) if i == 0 or s is not states[i - 1]]
+
+
 def test_same_seed_and_inputs_give_identical_frames(params: VehicleParams) -> None:
     a = _drive(_emulator(params, seed=3), 30.0)
     b = _drive(_emulator(params, seed=3), 30.0)
@@ -66,7 +71,22 @@ def test_frames_are_stamped_on_their_sensor_rates(params: VehicleParams) -> None
     ahrs_t = [f.t_s for f in frames if isinstance(f, AhrsFrame)]
     np.testing.assert_allclose(np.diff(dvl_t), 0.5)
     np.testing.assert_allclose(np.diff(ahrs_t), 0.1)
-    assert all(isinstance(f, (DvlFrame, AhrsFrame, ActuatorFrame, RangeFrame)) for f in frames)
+    assert all(isinstance(f, (DvlFrame, AhrsFrame, ActuatorFrame, RangeFrame, DepthStateFrame)) for f in frames)
+
+
+def test_the_depth_state_is_reported_once_a_second_unchanged(params: VehicleParams) -> None:
+    frames = [f for f in _drive(_emulator(params), 10.0) if isinstance(f, DepthStateFrame)]
+    np.testing.assert_allclose(np.diff([f.t_s for f in frames]), 1.0)
+    assert {f.state for f in frames} == {DepthState.SUBMERGED}
+
+
+def test_drifting_up_on_buoyancy_takes_the_slower_ascent_time(params: VehicleParams) -> None:
+    emu = _emulator(params, surfacing_time_s=10.0, buoyant_ascent_time_s=40.0)
+    emu.drift_up()
+    frames = [f for f in emu.advance_to(50.0) if isinstance(f, DepthStateFrame)]
+    surfaced = next(f for f in frames if f.state is DepthState.SURFACED)
+    assert surfaced.t_s == pytest.approx(40.0)
+    assert _changes([f.state for f in frames]) == [DepthState.SURFACING, DepthState.SURFACED]
 
 
 def test_actuator_frames_report_actual_values_not_commands(params: VehicleParams) -> None:
@@ -87,8 +107,8 @@ def test_gps_appears_only_once_surfaced_after_the_surfacing_time(params: Vehicle
     emu.request_surface()
     frames = emu.advance_to(30.0)
     states = [f for f in frames if isinstance(f, DepthStateFrame)]
-    assert [s.state for s in states] == [DepthState.SURFACING, DepthState.SURFACED]
-    assert states[1].t_s == pytest.approx(10.0)
+    assert _changes([s.state for s in states]) == [DepthState.SURFACING, DepthState.SURFACED]
+    assert next(s for s in states if s.state is DepthState.SURFACED).t_s == pytest.approx(10.0)
     gps_t = [f.t_s for f in frames if isinstance(f, GpsFrame)]
     assert gps_t[0] == pytest.approx(10.0) and len(gps_t) == 21
 

@@ -24,7 +24,7 @@ import pytest
 
 from autonomy.cli import main
 from autonomy.scenario import Scenario, load_scenario
-from autonomy.sim import coast, last_logged_estimate
+from autonomy.sim import CONTACT_M, coast, last_logged_estimate
 from autonomy.sim_faults import FaultPlan
 from bridge.acoustic.codec import FrameCodec, encode_frame
 from bridge.acoustic.mac import TdmaSchedule
@@ -508,10 +508,9 @@ def _messages(path: Path, topics: tuple[str, ...]) -> list[tuple[str, float, dic
 
 
 NAMES = sorted(p.stem for p in FAULTS_DIR.glob("*.toml"))
-COLLIDES = {"coordinator-crash", "dvl-dropout-long"}
-"""Scenarios in which a vehicle runs into another today: the dead coordinator (see
-test_..._the_dead_coordinator_is_not_run_into); after its own surfacing for a fix, vehicle 2 comes up at
-the end of the path late and out of its slot, and drifts into vehicle 3 already waiting at the surface."""
+COLLIDES = {"dvl-dropout-long"}
+"""Scenarios in which a vehicle runs into another today: after its own surfacing for a fix, vehicle 2
+comes up at the end of the path late and out of its slot, and vehicle 3, already up, drifts into it."""
 
 
 @pytest.mark.slow
@@ -568,9 +567,7 @@ def test_every_flight_log_reads_and_a_crashed_daemons_up_to_its_crash(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name", [n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal and n not in COLLIDES]
-)
+@pytest.mark.parametrize("name", [n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal])
 def test_a_fault_the_fleet_flies_through_meets_its_expectations(
     name: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
@@ -686,16 +683,17 @@ def test_after_the_coordinators_crash_the_next_id_issues_the_decisions(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known hazard: the dead coordinator coasts ~20 m, turns (rudder centred, directionally unstable) into "
-    "vehicle 2's lane and is run into; the survivors neither sense it (the emulated range finder sees no vehicles) "
-    "nor keep clear of a silent neighbour, and its board holds depth",
-)
-def test_after_the_coordinators_crash_the_dead_coordinator_is_not_run_into(
+def test_after_the_coordinators_crash_its_board_lets_it_rise_clear_of_the_fleet(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
-    assert _summary(_flown("coordinator-crash", tmp_path_factory))["collisions"] == 0
+    """The survivors do not sense it (the emulated range finder sees no vehicles) and dead-reckon it on;
+    what keeps them apart is the board's safe state: thrust zero, and the hull's buoyancy takes it up."""
+    out = _flown("coordinator-crash", tmp_path_factory)
+    summary = _summary(out)
+    assert summary["collisions"] == 0 and summary["min_separation_m"] > CONTACT_M
+    (fault,) = summary["faults"]
+    # 1 s of the board's command timeout, then the 60 s buoyant ascent
+    assert fault["effect"]["surfaced_at_s"] == pytest.approx(fault["active_from_s"] + 61.0, abs=0.5)
 
 
 @pytest.mark.slow
@@ -717,6 +715,10 @@ def test_a_restarted_daemon_resumes_its_snapshot_from_its_last_logged_estimate_a
     fresh = _messages(out / "vehicle-3-restart-1.mcap", ("/estimate", "/mode"))
     first_mode = next(p for topic, _, p in fresh if topic == "/mode")
     assert (first_mode["t_s"], first_mode["mode"]) == (restart_s, "A")  # resumed from the snapshot, no START
+    # Its board had let the vehicle rise while no one commanded it: the resumed mission dives back first.
+    states = [p["state"] for _, _, p in _messages(out / "vehicle-3-restart-1.mcap", ("/sensor/depth_state",))]
+    changes = [st for i, st in enumerate(states) if i == 0 or st != states[i - 1]]
+    assert changes[:3] == ["surfacing", "diving", "submerged"]  # and up again at the end of the path
     assert (out / "state-3" / "mission.json").is_file()
     first = next(p for topic, _, p in fresh if topic == "/estimate")
     assert first["t_s"] == pytest.approx(restart_s, abs=0.11)

@@ -13,13 +13,16 @@ and the rudder neutral, and reports :attr:`ActuatorFault.COMMAND_TIMEOUT` in
 every actuator frame until commands resume.  The emulator's own, longer
 timeout (10 s) stays underneath as the board's last resort.
 
-It does not surface on its own: in this model the surface is reached only
-when the autonomy asks (a DepthRequest; ABORT does), so a board whose
-autonomy has gone silent (a crashed daemon) holds the vehicle stopped at
-depth, fins neutral, and goes on publishing its sensors, ready for a
-restarted daemon to take it over where it is.  A real REMUS 100 trimmed
-positively buoyant would drift up over minutes with its propeller stopped;
-the planar emulator has no buoyancy to do that with.
+Having been commanded, it then gives the vehicle up to its positive
+buoyancy (:meth:`EmulatedVehicle.drift_up`): with the propeller stopped a
+REMUS 100, trimmed light, rises to the surface in about a minute, out of the
+way of the vehicles still flying at depth, where its GPS and radio can be
+reached.  That is the same end as the autonomy's own ABORT (surface, thrust
+zero).  A board nobody has commanded yet (just powered up, the autonomy
+still starting) only holds thrust zero: the vehicle is at rest where it was
+launched.  It goes on publishing its sensors, so a restarted daemon learns
+where the vehicle is (its depth state once a second) and takes it over,
+diving back if it has come up.
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ class EmulatedBoard:
         # The timer starts at power-up: a board nobody talks to reaches the safe state too.
         self._last_command_t_s = emulator.t_s
         self._timed_out = False
+        self._commanded = False
 
     @property
     def timed_out(self) -> bool:
@@ -90,6 +94,8 @@ class EmulatedBoard:
             self._timed_out = True
             self.counters["command_timeouts"] += 1
             self.emulator.apply(ActuatorCommand(t_s, 0.0, 0.0))
+            if self._commanded:
+                self.emulator.drift_up()
         frames = self.emulator.advance_to(t_s)
         if self._timed_out:
             frames = [_with_timeout(f) for f in frames]
@@ -103,6 +109,7 @@ class EmulatedBoard:
                 self.counters["commands"] += 1
                 self._last_command_t_s = t_s
                 self._timed_out = False
+                self._commanded = True
             else:
                 self.counters["commands_refused"] += 1
         elif isinstance(message, DepthRequest):

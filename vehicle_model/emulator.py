@@ -12,6 +12,14 @@ whatever the caller's clock granularity.  Like a real board, it stops the
 propeller and centres the rudder when commands stop arriving for
 ``command_timeout_s``.
 
+The model is planar; the water column is a :class:`DepthState` flag with
+timed transitions.  The surface is reached when the autonomy asks (a
+DepthRequest: ``surfacing_time_s``, powered) or, once the propeller has
+been stopped for want of commands, by the hull's positive buoyancy
+(:meth:`EmulatedVehicle.drift_up`: ``buoyant_ascent_time_s``, slower).
+The depth state is reported on every change and once a second, as a
+board's status is, so an autonomy that starts late learns where it is.
+
 A declared :class:`StuckRudder` (``EmulatorConfig.stuck_rudder``) jams the
 rudder: from its start the servo is driven to the stuck angle whatever is
 commanded, and holds it.  The actuator frames go on reporting the actual
@@ -85,6 +93,12 @@ class EmulatorConfig:
     actuator_report_hz: float = 10.0
     surfacing_time_s: float = 15.0
     diving_time_s: float = 15.0
+    # A REMUS 100 is trimmed about 0.5 kg light: with the propeller stopped it rises broadside at
+    # roughly 0.15-0.2 m/s, so about a minute from a 10 m mission depth.
+    buoyant_ascent_time_s: float = 60.0
+    mission_depth_m: float = 10.0
+    """Where SUBMERGED is, for :attr:`EmulatedVehicle.nominal_depth_m` (scoring only: the plant is planar)."""
+    depth_report_hz: float = 1.0
     command_timeout_s: float = 10.0
     stuck_rudder: StuckRudder | None = None
 
@@ -94,6 +108,8 @@ class EmulatorConfig:
         for name, t in (
             ("surfacing_time_s", self.surfacing_time_s),
             ("diving_time_s", self.diving_time_s),
+            ("buoyant_ascent_time_s", self.buoyant_ascent_time_s),
+            ("mission_depth_m", self.mission_depth_m),
             ("command_timeout_s", self.command_timeout_s),
         ):
             if not t >= 0.0:
@@ -143,9 +159,10 @@ class EmulatedVehicle:
             "gps": config.period_steps("gps", config.gps.rate_hz),
             "range_finder": config.period_steps("range_finder", config.range_finder.rate_hz),
             "actuators": config.period_steps("actuators", config.actuator_report_hz),
+            "depth_state": config.period_steps("depth_state", config.depth_report_hz),
         }
         self.depth_state = DepthState.SUBMERGED
-        self._depth_timer_s = 0.0
+        self._depth_timer_s = self._depth_duration_s = 0.0
         self._pending: list[SensorFrame] = []
         self.commands_rejected = 0
         self.commands_overridden = 0
@@ -203,9 +220,33 @@ class EmulatedVehicle:
         """Whether the declared stuck rudder holds the rudder now."""
         return self._step >= self._stuck_from_step
 
+    @property
+    def nominal_depth_m(self) -> float:
+        """Depth (m, down) as the depth state implies it: the mission depth, 0 at the surface, linear between.
+
+        The planar plant has no heave; this is the water column the flag stands for, so that a scorer
+        can tell two vehicles one above the other from two at one depth.
+        """
+        state, full = self.depth_state, self.config.mission_depth_m
+        if state is DepthState.SUBMERGED:
+            return full
+        if state is DepthState.SURFACED:
+            return 0.0
+        left = self._depth_timer_s / self._depth_duration_s if self._depth_duration_s > 0.0 else 0.0
+        return full * left if state is DepthState.SURFACING else full * (1.0 - left)
+
     def request_surface(self) -> None:
         if self.depth_state in (DepthState.SUBMERGED, DepthState.DIVING):
             self._set_depth_state(DepthState.SURFACING, self.config.surfacing_time_s)
+
+    def drift_up(self) -> None:
+        """The propeller stopped for want of commands: positive buoyancy takes the vehicle up, slowly.
+
+        The same end as a surface request, without the thrust that makes the powered ascent quick;
+        the planar model has no buoyancy of its own, so the board calls this when it gives up.
+        """
+        if self.depth_state in (DepthState.SUBMERGED, DepthState.DIVING):
+            self._set_depth_state(DepthState.SURFACING, self.config.buoyant_ascent_time_s)
 
     def request_dive(self) -> None:
         if self.depth_state in (DepthState.SURFACED, DepthState.SURFACING):
@@ -241,7 +282,7 @@ class EmulatedVehicle:
 
     def _set_depth_state(self, state: DepthState, duration_s: float) -> None:
         self.depth_state = state
-        self._depth_timer_s = duration_s
+        self._depth_timer_s = self._depth_duration_s = duration_s
         self._pending.append(DepthStateFrame(self.t_s, state))
         if duration_s <= 0.0 and state in (DepthState.SURFACING, DepthState.DIVING):
             done = DepthState.SURFACED if state is DepthState.SURFACING else DepthState.SUBMERGED
@@ -265,3 +306,5 @@ class EmulatedVehicle:
             out.append(g)
         if self._due("range_finder") and (r := self.range_finder.sample(t, x)) is not None:
             out.append(r)
+        if self._due("depth_state"):
+            out.append(DepthStateFrame(t, self.depth_state))

@@ -266,6 +266,7 @@ class VehicleLoop:
         self._started = False
         self._running = False  # the virtual point advances
         self._depth = DepthState.SUBMERGED
+        self._dove_back_from: DepthState | None = None
         self._surface_pending = False
         self._running_since: float | None = None
         self._on_air_until = -math.inf
@@ -351,6 +352,7 @@ class VehicleLoop:
         if self._surface_pending and t_s >= self._on_air_until and not self._telling_fleet():
             self._surface_pending = False
             self.board.send(DepthRequest(t_s, surface=True))
+        self._dive_back(t_s)
         if self.log is not None:
             self.log.log_estimate(est, self._health)
             if decision is not None:
@@ -391,6 +393,8 @@ class VehicleLoop:
             self.log.log_frames(frames)
 
     def _on_depth(self, frame: DepthStateFrame) -> None:
+        if frame.state is self._depth:
+            return  # the board's once-a-second report: no change
         self._depth = frame.state
         if frame.state is DepthState.SURFACED:
             self._raise(MissionEvent.SURFACED, frame.t_s)
@@ -665,6 +669,20 @@ class VehicleLoop:
         elif kind is ActionKind.ANNOUNCE_REJOIN:
             self.modem.send(SurfaceMessage(SurfaceEvent.DONE, self.id))
         # CHARACTERISE, TRANSMIT, BEACON, ZERO_THRUST, FINS_NEUTRAL: carried by the mode itself below
+
+    def _dive_back(self, t_s: float) -> None:
+        """Back down, once, when the vehicle is found at or rising to the surface in a mode flown at depth.
+
+        Nothing this loop asked for: its board gave the vehicle up to its buoyancy while no autonomy
+        commanded it (a restarted daemon finds it so), so the mission it resumes needs it back at depth.
+        """
+        up = self._depth in (DepthState.SURFACED, DepthState.SURFACING)
+        if not (up and self.mode in _SUBMERGED_MODES and not self._surface_pending):
+            self._dove_back_from = None
+            return
+        if self._dove_back_from is not self._depth:
+            self._dove_back_from = self._depth
+            self.board.send(DepthRequest(t_s, surface=False))
 
     def _set_pattern(self, pattern: Pattern, t_s: float) -> None:
         if pattern is self.formation.pattern:

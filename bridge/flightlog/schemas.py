@@ -235,7 +235,9 @@ RANGE_FRAME = _ours(
     range_m=_NULLABLE_NUMBER,
     max_range_m=_NUMBER,
 )
-DEPTH_STATE_FRAME = _ours("DepthStateFrame", "A change of depth state", state=_STRING)
+DEPTH_STATE_FRAME = _ours(
+    "DepthStateFrame", "The board's depth state: on every change, and once a second", state=_STRING
+)
 MODE_CHANGE = _ours(
     "ModeChange",
     "The mission mode or the formation pattern changed",
