@@ -508,9 +508,6 @@ def _messages(path: Path, topics: tuple[str, ...]) -> list[tuple[str, float, dic
 
 
 NAMES = sorted(p.stem for p in FAULTS_DIR.glob("*.toml"))
-COLLIDES = {"dvl-dropout-long"}
-"""Scenarios in which a vehicle runs into another today: after its own surfacing for a fix, vehicle 2
-comes up at the end of the path late and out of its slot, and vehicle 3, already up, drifts into it."""
 
 
 @pytest.mark.slow
@@ -533,7 +530,7 @@ def test_the_fault_scenario_completes_and_its_summary_records_each_fault(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in NAMES if n not in COLLIDES])
+@pytest.mark.parametrize("name", NAMES)
 def test_nothing_collides(name: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     summary = _summary(_flown(name, tmp_path_factory))
     assert summary["collisions"] == 0, summary["min_separation_m"]

@@ -784,8 +784,12 @@ class VehicleLoop:
         slot = self._slot(self.id, t_s)
         stopped = mode in _STOPPED_MODES or mode is MissionMode.D or self._depth is not DepthState.SUBMERGED
         if stopped and not flying_up:
-            # Stopped at the surface the fins are neutral; coasting up (D) the rudder holds the path's heading.
-            rudder = 0.0 if mode in _STOPPED_MODES else coast_rudder_rad(est, slot.heading_rad, self._k.rudder_max_rad)
+            # Coasting to a stop (D, RECOVERY) the rudder holds the path's heading: centred, the REMUS 100
+            # is directionally unstable and curls off into a neighbour's lane (at the end of
+            # fault-dvl-dropout-long, the first up curled 7 m across into the slot of the last one,
+            # arriving).  Only IDLE and ABORT (FINS_NEUTRAL) centre the fins.
+            neutral = mode in (MissionMode.IDLE, MissionMode.ABORT)
+            rudder = 0.0 if neutral else coast_rudder_rad(est, slot.heading_rad, self._k.rudder_max_rad)
             self._command = ActuatorCommand(t_s, 0.0, rudder)
             self.board.send(self._command)
             return slot.point_ne_m, None
