@@ -23,6 +23,10 @@ Each tick:
 6. the controller's step -> the actuator command to the board;
 7. what to tell the fleet (NAV each TDMA cycle, MODE when the coordinator
    decides), and the log.
+
+Steps 1 and 6 are :mod:`autonomy.vehicle.stages`' (``take_frames``,
+``steer``): the benchmarks that fly one vehicle without a mission run the
+same two.
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.control.path import Path, corner_radius_m
 from autonomy.control.types import ControlDecision, ControlStatus, LegReference
-from autonomy.estimation.ekf import EkfConfig, Health, NavigationEkf
+from autonomy.estimation.ekf import Health, NavigationEkf
 from autonomy.flightlog.topics import LogLevel, VehicleLog
 from autonomy.formation import (
     CoordinationConfig,
@@ -95,6 +99,7 @@ from autonomy.vehicle.failsafe import (
     FailsafeResponse,
     TickObservation,
 )
+from autonomy.vehicle.stages import launch_ekf, log_step, steer, take_frames
 from bridge.acoustic.mac import SOUND_SPEED_MPS, air_time_s
 from bridge.acoustic.messages import (
     FormationPattern,
@@ -246,11 +251,7 @@ class VehicleLoop:
         self.id = setup.vehicle_id
         k = setup.params.coefficients
         self._k = k
-        self.ekf = NavigationEkf(
-            k, EkfConfig(origin_lat_deg=setup.origin_lat_deg, origin_lon_deg=setup.origin_lon_deg), clock=self._now
-        )
-        x0, y0, psi0 = setup.start
-        self.ekf.initialise(0.0, x0, y0, psi0, 0.0)
+        self.ekf: NavigationEkf = launch_ekf(k, setup.origin_lat_deg, setup.origin_lon_deg, setup.start, self._now)
         self.controller: Controller = make_controller(setup.controller, setup.tables, k, setup.controller_settings)
         self.formation = FormationState.initial(setup.pattern, setup.spacing_m, setup.fleet_ids)
         offsets = [self.formation.offset_at(i, 0.0) for i in setup.fleet_ids]
@@ -309,8 +310,7 @@ class VehicleLoop:
 
     def tick(self, t_s: float) -> VehicleTick:
         self._t = t_s
-        self._take_frames(self.board.poll())
-        est = self.ekf.estimate()
+        est = self._take_frames(self.board.poll())
         self._health = self.ekf.health()
         self._degraded_since = (
             (t_s if self._degraded_since is None else self._degraded_since) if self._health is Health.DEGRADED else None
@@ -352,10 +352,7 @@ class VehicleLoop:
             self._surface_pending = False
             self.board.send(DepthRequest(t_s, surface=True))
         if self.log is not None:
-            self.log.log_estimate(est, self._health)
-            if decision is not None:
-                self.log.log_decision(decision)
-            self.log.log_command(self._command)
+            log_step(self.log, est, self._health, decision, self._command)
         return VehicleTick(
             t_s,
             self.mode,
@@ -370,25 +367,28 @@ class VehicleLoop:
 
     # ------------------------------------------------------------ 1: frames
 
-    def _take_frames(self, frames: Sequence[SensorFrame]) -> None:
-        for frame in frames:
-            self.ekf.process(frame)
-            self._board_last_s = self._t
-            if isinstance(frame, ActuatorFrame):
-                self._actuator = frame
-            if isinstance(frame, RangeFrame):
-                if frame.range_m is None:
-                    continue  # no return: nothing to map (and most pings in open water)
-                # The map lives in this vehicle's own navigation frame: its position error moves the
-                # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
-                # points carry only the sensor's own errors (range noise, heading).
-                self.avoid.ping(frame, dataclasses.replace(self.ekf.estimate(), position_std_m=0.0))
-            elif isinstance(frame, DepthStateFrame):
-                self._on_depth(frame)
-            elif isinstance(frame, GpsFrame):
-                self._last_fix_t = frame.t_s
+    def _take_frames(self, frames: Sequence[SensorFrame]) -> Estimate:
+        est = take_frames(self.ekf, frames, self._on_frame)
         if self.log is not None:
             self.log.log_frames(frames)
+        return est
+
+    def _on_frame(self, frame: SensorFrame) -> None:
+        """What one frame means besides the EKF's update (which it has had): board alive, map, depth, fix."""
+        self._board_last_s = self._t
+        if isinstance(frame, ActuatorFrame):
+            self._actuator = frame
+        if isinstance(frame, RangeFrame):
+            if frame.range_m is None:
+                return  # no return: nothing to map (and most pings in open water)
+            # The map lives in this vehicle's own navigation frame: its position error moves the
+            # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
+            # points carry only the sensor's own errors (range noise, heading).
+            self.avoid.ping(frame, dataclasses.replace(self.ekf.estimate(), position_std_m=0.0))
+        elif isinstance(frame, DepthStateFrame):
+            self._on_depth(frame)
+        elif isinstance(frame, GpsFrame):
+            self._last_fix_t = frame.t_s
 
     def _on_depth(self, frame: DepthStateFrame) -> None:
         self._depth = frame.state
@@ -802,9 +802,7 @@ class VehicleLoop:
             )
             return ControlContext(self.avoid.obstacles, neighbours, self.avoid.field(est, leg, t_s))
 
-        decision = self.controller.step(est, leg, context)
-        self._command = ActuatorCommand(t_s, decision.rpm, decision.rudder_rad)
-        self.board.send(self._command)
+        decision, self._command = steer(self.controller, t_s, est, leg, context, self.board)
         return slot.point_ne_m, decision
 
     # ------------------------------------------------------------ 7: tell the fleet
