@@ -1,8 +1,11 @@
 """``rasauv bench control``: the same missions flown by every controller, side by side.
 
 The plant is the emulated vehicle (:class:`vehicle_model.EmulatedVehicle`:
-RK4 at 0.05 s, the board's actuators and sensors); the controller runs at
-10 Hz on either the true state (``--estimator truth``, which compares the
+RK4 at 0.05 s, the board's actuators and sensors) behind the simulator's
+emulated board (:mod:`autonomy.bench.plant`); the vehicle loop's own stages
+(:mod:`autonomy.vehicle.stages`: frames -> estimator, estimate + reference ->
+controller -> command to the board) fly it.  The controller runs at 10 Hz on
+either the true state (``--estimator truth``, which compares the
 controllers and nothing else) or the navigation EKF's estimate from the
 emulated sensors (``--estimator ekf``: DVL, AHRS, no GPS while submerged,
 default noise), with the estimate's covariance sizing the RAS-MPC tube.
@@ -33,13 +36,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from autonomy.bench.plant import emulated_plant
 from autonomy.bench.stats import percentile_or_none, rms_or_none
 from autonomy.control import (
     CONTROLLERS,
@@ -51,16 +55,16 @@ from autonomy.control import (
 )
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.control.path import Path, PathFollower, SpeedSchedule, corner_radius_m
-from autonomy.estimation import EkfConfig, NavigationEkf
 from autonomy.flightlog.topics import VehicleLog
 from autonomy.lookup.attainable import control_cost_rate
 from autonomy.lookup.obstacle_field import TravelTimeField
 from autonomy.lookup.tables import LookupTables, ensure_tables
 from autonomy.obstacles.detour import detour_field, leg_blocked
 from autonomy.records import CircleObstacle, Estimate
+from autonomy.vehicle.stages import Estimator, launch_ekf, log_step, steer, take_frames
 from bridge.angles import wrap_pi
 from bridge.errors import ConfigError
-from bridge.records import ActuatorCommand, SensorFrame
+from bridge.records import SensorFrame
 from vehicle_model import (
     CurrentField,
     EmulatedVehicle,
@@ -165,35 +169,20 @@ class FlightRecord:
 
 
 class _Truth:
-    """The true state as the estimate (the controllers compared, not the estimator)."""
+    """The true state as the estimate (the controllers compared, not the estimator): takes no frames."""
 
     def __init__(self, emu: EmulatedVehicle, current_ne_mps: tuple[float, float]) -> None:
         self.emu, self.current = emu, current_ne_mps
 
-    def process(self, frames: Sequence[SensorFrame]) -> None:
+    def process(self, frame: SensorFrame) -> None:
         pass
 
     def estimate(self) -> Estimate:
         s = self.emu.state
         return Estimate(self.emu.t_s, s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps, s.rudder_rad, self.current)
 
-
-class _Ekf:
-    """The navigation EKF on the emulated sensors, started from the launch pose."""
-
-    def __init__(self, emu: EmulatedVehicle, k: ModelCoefficients) -> None:
-        self.ekf = NavigationEkf(
-            k, EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]), clock=lambda: emu.t_s
-        )
-        s = emu.state
-        self.ekf.initialise(0.0, s.x_m, s.y_m, s.psi_rad, s.u_mps)
-
-    def process(self, frames: Sequence[SensorFrame]) -> None:
-        for f in frames:
-            self.ekf.process(f)
-
-    def estimate(self) -> Estimate:
-        return self.ekf.estimate()
+    def health(self) -> None:
+        return None  # no filter: the log says nothing of one
 
 
 def fly(
@@ -221,7 +210,12 @@ def fly(
         VehicleState(x0, y0, psi0, u0, rpm=straight_run_rpm(u0, k)),
         seed=seed,
     )
-    est_source: _Truth | _Ekf = _Truth(emu, case.current_ne_mps) if estimator == "truth" else _Ekf(emu, k)
+    plant = emulated_plant(emu)
+    est_source: Estimator = (
+        _Truth(emu, case.current_ne_mps)
+        if estimator == "truth"
+        else launch_ekf(k, *ORIGIN, case.start_pose, lambda: emu.t_s, speed_mps=u0)
+    )
     path = Path(case.waypoints, corner_radius_m(k, u0))
     follower = PathFollower(path, case.schedule)
     duration = _duration_s(case, path.length_m)
@@ -235,21 +229,17 @@ def fly(
     clamps_before = getattr(controller, "speed_clamps", 0)
     for i in range(n):
         t = round(i * UPDATE_DT_S, 9)
-        frames = emu.advance_to(t)
-        est_source.process(frames)
-        est = est_source.estimate()
+        frames = plant.step(t)
+        est = take_frames(est_source, frames)
         ref = follower.reference(t, est.x_m, est.y_m, est.u_mps)
         if case.obstacles and field_leg != follower.leg_index:
             field, field_leg = detour_field(ref, case.obstacles), follower.leg_index
         blocked = field is not None and leg_blocked(est, ref, case.obstacles, lookahead_m)
-        d = controller.step(est, ref, ControlContext(case.obstacles, (), field if blocked else None))
-        command = ActuatorCommand(t, d.rpm, d.rudder_rad)
-        emu.apply(command)
+        context = ControlContext(case.obstacles, (), field if blocked else None)
+        d, command = steer(controller, t, est, ref, context, plant.wire)
         if log is not None:
             log.log_frames(frames)
-            log.log_estimate(est, est_source.ekf.health() if isinstance(est_source, _Ekf) else None)
-            log.log_decision(d)
-            log.log_command(command)
+            log_step(log, est, est_source.health(), d, command)
         if d.relooked and d.reason is not DecisionReason.FIRST:  # the first builds solvers and warms caches
             step_ms.append(d.compute_ms)
         truth = emu.state_array
