@@ -9,9 +9,11 @@ import pymap3d
 import pytest
 
 from autonomy.bench.ekf import ORIGIN, run_trial
+from autonomy.bench.plant import emulated_plant
 from autonomy.estimation import EkfConfig, Health, NavigationEkf, Sensor
 from autonomy.estimation.measurements import ahrs_H, ahrs_h, dvl_H, dvl_h, range_H, range_h
 from autonomy.estimation.process import PSI, X, Y, jacobian, propagate, state_rate
+from autonomy.vehicle.stages import launch_ekf, take_frames
 from bridge.records import ActuatorCommand, ActuatorFrame, AhrsFrame, DepthState, DepthStateFrame, DvlFrame, GpsFrame
 from vehicle_model import (
     CurrentField,
@@ -242,15 +244,14 @@ def _run(
         VehicleState(u_mps=1.5, rpm=1457.0),
         seed,
     )
-    ekf = NavigationEkf(k_filter, EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1]), lambda: emu.t_s)
-    ekf.initialise(0.0, 0.0, 0.0, 0.0, 1.5)
+    plant = emulated_plant(emu)
+    ekf = launch_ekf(k_filter, *ORIGIN, (0.0, 0.0, 0.0), lambda: emu.t_s, speed_mps=1.5)
     nees = []
     for i in range(1, int(seconds * 10) + 1):
         t = i * 0.1
         rudder = 0.1 * math.sin(t / 20.0)  # a gentle weave: the current is seen from several headings
-        emu.apply(ActuatorCommand(t, 1500.0, rudder))
-        for f in emu.advance_to(t):
-            ekf.process(f)
+        plant.wire.send(ActuatorCommand(t, 1500.0, rudder))  # the board takes it before it advances to t
+        take_frames(ekf, plant.step(t))
         if i % 10 == 0:
             s, x, P = emu.state, ekf.x, ekf.P
             e = np.array([s.x_m - x[0], s.y_m - x[1]])

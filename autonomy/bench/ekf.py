@@ -17,6 +17,12 @@ are estimated better than their covariance says, which pulls it low),
 ``rejected_outliers`` (with 1 % of DVL and GPS samples replaced by gross
 outliers: how many of them, and how many good samples, were rejected).
 
+The trial is flown as the vehicle flies: the emulated board
+(:mod:`autonomy.bench.plant`) and the vehicle loop's own stages
+(:mod:`autonomy.vehicle.stages`); the heading hold is a :class:`HeadingHold`
+steered like any controller, and the outliers, the timing and the
+rejections are taken at the estimator's input (:class:`_Instrumented`).
+
 The targets are set for the full run (TRIALS trials of the 10-minute leg);
 a quick run or another number of trials is not judged (no ``meets_target``).
 """
@@ -27,21 +33,33 @@ import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import chi2
 
+from autonomy.bench.plant import emulated_plant
 from autonomy.bench.targets import Targets, meets_targets
-from autonomy.estimation import EkfConfig, NavigationEkf
+from autonomy.control.types import (
+    NO_CONTEXT,
+    ContextSource,
+    ControlDecision,
+    ControlStatus,
+    DecisionReason,
+    LegReference,
+    Reference,
+)
+from autonomy.estimation import Health, NavigationEkf
 from autonomy.estimation.process import BIAS, CE, CN, PSI, X, Y
+from autonomy.records import Estimate
+from autonomy.vehicle.stages import launch_ekf, steer, take_frames
 from bridge.angles import wrap_pi
 from bridge.errors import ConfigError
-from bridge.records import ActuatorCommand, DvlFrame, GpsFrame, SensorFrame
+from bridge.records import DepthRequest, DvlFrame, GpsFrame, SensorFrame
 from vehicle_model import CurrentField, EmulatedVehicle, EmulatorConfig, VehicleState, World, load_vehicle_params
 
-__all__ = ["QUICK_TRIALS", "TARGETS", "TRIALS", "run_ekf_bench", "run_trial"]
+__all__ = ["QUICK_TRIALS", "TARGETS", "TRIALS", "HeadingHold", "run_ekf_bench", "run_trial"]
 
 ORIGIN = (41.1850, -8.7060)
 CURRENT_NE = (0.0, 0.2)
@@ -50,6 +68,9 @@ QUICK_LEG_S = 120.0
 TRIALS = 50
 QUICK_TRIALS = 4
 AFTER_FIX_S = 10.0
+TICK_S = 0.1  # the vehicle loop's rate: 10 Hz
+NORTH: Final = LegReference((0.0, 0.0), (1.0e4, 0.0), along_m=0.0, t_s=0.0, speed_mps=1.5)
+"""The leg the trial holds the heading of: due north (0 rad)."""
 
 TARGETS: Targets = {
     "nees_in_bounds_fraction": (">=", 0.9),
@@ -90,6 +111,68 @@ def _corrupt(f: SensorFrame, rng: np.random.Generator, p: float) -> tuple[Sensor
     return f, False
 
 
+class HeadingHold:
+    """A PID on the estimated heading at a fixed propeller speed: steers the reference leg's heading.
+
+    delta = sat(k_p e + k_i integral(e) - k_d r, +-rudder_max), e = wrap(psi_leg - psi) (rad),
+    integrated over the loop's tick; a :class:`~autonomy.vehicle.stages.Steering`, so the trial
+    steers it as the vehicle loop steers its controller.
+    """
+
+    def __init__(
+        self,
+        rpm: float = 1500.0,
+        k_p: float = 1.0,
+        k_d_s: float = 2.0,
+        k_i_per_s: float = 0.02,
+        rudder_max_rad: float = 0.2,
+        dt_s: float = TICK_S,
+    ) -> None:
+        self.rpm, self.k_p, self.k_d_s, self.k_i_per_s = rpm, k_p, k_d_s, k_i_per_s
+        self.rudder_max_rad, self.dt_s = rudder_max_rad, dt_s
+        self.integral_rad_s = 0.0
+
+    def step(self, est: Estimate, reference: Reference, context: ContextSource = NO_CONTEXT) -> ControlDecision:
+        heading = reference.heading_rad if isinstance(reference, LegReference) else est.psi_rad
+        err = float(wrap_pi(heading - est.psi_rad))
+        self.integral_rad_s += err * self.dt_s
+        delta = self.k_p * err - self.k_d_s * est.r_radps + self.k_i_per_s * self.integral_rad_s
+        rudder = max(-self.rudder_max_rad, min(self.rudder_max_rad, delta))
+        return ControlDecision(est.t_s, self.rpm, rudder, ControlStatus.OK, True, DecisionReason.PERIOD)
+
+
+class _Instrumented:
+    """The EKF as the trial's estimator: each frame maybe corrupted first, its update timed, its rejection counted."""
+
+    def __init__(self, ekf: NavigationEkf, rng: np.random.Generator, outlier_probability: float) -> None:
+        self.ekf, self.rng, self.p = ekf, rng, outlier_probability
+        self.step_us: list[float] = []
+        self.good_rejected = self.outliers_rejected = self.outliers_total = 0
+        self.first_fix_s: float | None = None
+
+    def process(self, frame: SensorFrame) -> bool:
+        f, bad = _corrupt(frame, self.rng, self.p)
+        before = sum(self.ekf.rejected.values())
+        t0 = time.perf_counter_ns()
+        used = self.ekf.process(f)
+        self.step_us.append((time.perf_counter_ns() - t0) / 1e3)
+        rejected = sum(self.ekf.rejected.values()) > before
+        if bad:
+            self.outliers_total += 1
+            self.outliers_rejected += rejected
+        elif rejected and isinstance(f, (DvlFrame, GpsFrame)):
+            self.good_rejected += 1
+        if isinstance(f, GpsFrame) and self.first_fix_s is None and not bad:
+            self.first_fix_s = f.t_s
+        return used
+
+    def estimate(self) -> Estimate:
+        return self.ekf.estimate()
+
+    def health(self) -> Health:
+        return self.ekf.health()
+
+
 def run_trial(seed: int, outlier_probability: float = 0.0, leg_s: float = LEG_S) -> Trial:
     params = load_vehicle_params()
     k = params.coefficients
@@ -101,45 +184,29 @@ def run_trial(seed: int, outlier_probability: float = 0.0, leg_s: float = LEG_S)
         VehicleState(u_mps=1.5, rpm=1457.0),
         seed=seed,
     )
+    plant = emulated_plant(emu)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
-    cfg = EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1])
-    ekf = NavigationEkf(k, cfg, clock=lambda: emu.t_s)
-    ekf.initialise(0.0, 0.0, 0.0, 0.0, 1.5)
+    ekf = launch_ekf(k, *ORIGIN, (0.0, 0.0, 0.0), lambda: emu.t_s, speed_mps=1.5)
     # start with an error drawn from P0, but for the compass bias: its estimate starts at 0 and the
     # truth (the emulated AHRS's own draw) already supplies that error
     error = rng.multivariate_normal(np.zeros(9), ekf.P)
     error[BIAS] = 0.0
     ekf.restore(0.0, ekf.x + error, ekf.P)
-    nees, nees_full, c_err, times, step_us = [], [], [], [], []
-    good_rejected = outliers_rejected = outliers_total = 0
-    integral = 0.0
+    nav = _Instrumented(ekf, rng, outlier_probability)
+    hold = HeadingHold()
+    nees, nees_full, c_err, times = [], [], [], []
     distance = 0.0
     prev = emu.state
-    first_fix: float | None = None
     dr_error = math.nan
     fix_error = math.nan
     t = 0.0
+    est = ekf.estimate()
     while True:
-        t = round(t + 0.1, 10)
-        est = ekf.estimate()
-        err = float(wrap_pi(0.0 - est.psi_rad))
-        integral += err * 0.1
-        rudder = max(-0.2, min(0.2, 1.0 * err - 2.0 * est.r_radps + 0.02 * integral))
-        emu.apply(ActuatorCommand(t, 1500.0, rudder))
-        for f in emu.advance_to(t):
-            f, bad = _corrupt(f, rng, outlier_probability)
-            before = sum(ekf.rejected.values())
-            t0 = time.perf_counter_ns()
-            ekf.process(f)
-            step_us.append((time.perf_counter_ns() - t0) / 1e3)
-            rejected = sum(ekf.rejected.values()) > before
-            if bad:
-                outliers_total += 1
-                outliers_rejected += rejected
-            elif rejected and isinstance(f, (DvlFrame, GpsFrame)):
-                good_rejected += 1
-            if isinstance(f, GpsFrame) and first_fix is None and not bad:
-                first_fix = f.t_s
+        # The command of the estimate so far, for the tick to come: the board takes it before it advances.
+        steer(hold, t, est, NORTH, NO_CONTEXT, plant.wire)
+        t = round(t + TICK_S, 10)
+        est = take_frames(nav, plant.step(t))
+        first_fix = nav.first_fix_s
         s = emu.state
         distance += math.hypot(s.x_m - prev.x_m, s.y_m - prev.y_m)
         prev = s
@@ -147,7 +214,7 @@ def run_trial(seed: int, outlier_probability: float = 0.0, leg_s: float = LEG_S)
             x = ekf.x
             dr_error = math.hypot(s.x_m - x[X], s.y_m - x[Y])
             dr_distance = distance
-            emu.request_surface()
+            plant.wire.send(DepthRequest(t, surface=True))
         if abs(t - round(t)) < 1e-9:
             x, P = ekf.x, ekf.P
             truth = np.array([s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps, *CURRENT_NE, emu.ahrs.bias_rad])
@@ -172,10 +239,10 @@ def run_trial(seed: int, outlier_probability: float = 0.0, leg_s: float = LEG_S)
         dr_error,
         dr_distance,
         fix_error,
-        np.array(step_us),
-        outliers_rejected,
-        outliers_total,
-        good_rejected,
+        np.array(nav.step_us),
+        nav.outliers_rejected,
+        nav.outliers_total,
+        nav.good_rejected,
     )
 
 
