@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from autonomy.bench.control import BenchCase, fly
 from autonomy.control import RasMpc
 from autonomy.control.path import Path, PathFollower, SpeedSchedule, corner_radius_m
 from autonomy.lookup.tables import ensure_tables
-from autonomy.records import Estimate
 from bridge.errors import ConfigError
-from vehicle_model import ModelCoefficients, integrate, turning_radius_m
-from vehicle_model.state import PSI, RUDDER, R, U, V, X, Y
+from vehicle_model import ModelCoefficients, VehicleParams, turning_radius_m
+from vehicle_model.state import X, Y
 
 SQUARE = ((0.0, 0.0), (100.0, 0.0), (100.0, 100.0))  # north, then a 90 deg turn to starboard (east)
 
@@ -107,23 +107,17 @@ def test_corners_are_rounded_to_the_vehicles_turning_radius(k: ModelCoefficients
 
 
 @pytest.mark.slow
-def test_ras_mpc_flies_a_corner_without_cutting_it(k: ModelCoefficients) -> None:
-    """With the lead, the vehicle stays within a metre of the polyline through a 90 deg turn."""
-    tables = ensure_tables(progress=False)
-    path = Path(((0.0, 0.0), (150.0, 0.0), (150.0, 150.0)), corner_radius_m(k, 1.5))
-    follower = PathFollower(path, SpeedSchedule.constant(1.5))
-    ctl = RasMpc(tables)
-    x = np.zeros(8)
-    x[U], x[6] = 1.5, 1457.0
-    worst = 0.0
-    for i in range(1500):  # 150 s
-        t = i * 0.1
-        est = Estimate(t, x[X], x[Y], x[PSI], x[U], x[V], x[R], x[RUDDER])
-        d = ctl.step(est, follower.reference(t, x[X], x[Y], x[U]))
-        x = integrate(x, [d.rpm, d.rudder_rad], 2, 0.05, k, t0_s=t).final
-        if 80.0 < t < 130.0:  # the corner is at 100 s
-            worst = max(worst, abs(float(path.project(x[None, :2])[1][0])))
-    assert follower.leg_index == 1
+def test_ras_mpc_flies_a_corner_without_cutting_it(params: VehicleParams) -> None:
+    """With the lead, the vehicle stays within a metre of the polyline through a 90 deg turn.
+
+    Flown as ``bench control`` flies (the emulated board, the vehicle loop's stages, the true state).
+    """
+    case = BenchCase("corner", ((0.0, 0.0), (150.0, 0.0), (150.0, 150.0)), (0.0, 0.0, 0.0), timeout_margin_s=30.0)
+    rec = fly(case, RasMpc(ensure_tables(progress=False)), params)
+    path = Path(case.waypoints, corner_radius_m(params.coefficients, 1.5))
+    in_turn = (rec.t_s > 80.0) & (rec.t_s < 130.0)  # the corner is at 100 s
+    worst = float(np.max(np.abs(path.project(rec.states[[X, Y]].T[in_turn])[1])))
+    assert rec.finish_s is not None  # round the corner and down the second leg
     assert worst < 2.0, f"{worst:.2f} m from the polyline in the turn"  # the arc's midpoint is 1.9 m from it
 
 
