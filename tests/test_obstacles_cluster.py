@@ -64,3 +64,16 @@ def test_no_points_no_labels() -> None:
 def test_bad_input_is_an_input_error(points: np.ndarray, link: float, min_points: int, match: str) -> None:
     with pytest.raises(InputError, match=match):
         cluster_points(points, link_distance_m=link, min_points=min_points)
+
+
+def test_small_pools_label_as_the_kd_tree_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Up to SMALL_N points the brute-force path runs; it gives the labels the tree and csgraph give."""
+    from autonomy.obstacles import cluster
+
+    rng = np.random.default_rng(13)
+    pools = [rng.uniform(0.0, 30.0, size=(n, 2)) for n in range(1, cluster.SMALL_N + 1) for _ in range(20)]
+    pools.append(np.array([[0.0, 0.0], [6.0, 0.0], [12.0, 0.0], [30.0, 0.0]]))  # gaps exactly at the threshold
+    small = [cluster_points(p, link_distance_m=6.0, min_points=2) for p in pools]
+    monkeypatch.setattr(cluster, "SMALL_N", 0)
+    for p, labels in zip(pools, small, strict=True):
+        assert np.array_equal(labels, cluster_points(p, link_distance_m=6.0, min_points=2))

@@ -12,7 +12,12 @@ Implementation: all pairs closer than the threshold come from
 ``scipy.spatial.cKDTree.query_pairs`` (``O(n log n)`` for points that are
 sparse at that scale) and the clusters are the connected components of that
 graph (``scipy.sparse.csgraph.connected_components``): no Python loop over
-points.
+points.  The map clusters a pool of a few points at a time (2-6 on
+paper-fig6), where building the tree and the sparse graph costs a hundred
+times the arithmetic: up to :data:`SMALL_N` points the same pairs (squared
+distance <= the threshold squared, as the tree compares) are found by brute
+force and the components by a search from the lowest unvisited point, so the
+labels are the same.
 
 Choosing the threshold.  It must exceed the spacing of consecutive returns
 on one surface, ``r * omega / f`` for a beam sweeping at ``omega`` rad/s and
@@ -41,6 +46,9 @@ NOISE = -1
 
 IntArray = NDArray[np.intp]
 
+SMALL_N = 32
+"""Up to this many points, pairs and components are found in plain Python (see the module docstring)."""
+
 
 def cluster_points(points_ne_m: ArrayLike, link_distance_m: float, min_points: int = 1) -> IntArray:
     """Single-linkage cluster labels of ``(N, 2)`` points.
@@ -66,13 +74,44 @@ def cluster_points(points_ne_m: ArrayLike, link_distance_m: float, min_points: i
     n = pts.shape[0]
     if n == 0:
         return np.empty(0, dtype=np.intp)
-    pairs = cKDTree(pts).query_pairs(r=link_distance_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    # Components are numbered by a search from the lowest unvisited node, so
-    # in order of each one's first point already.
-    _, labels = connected_components(graph, directed=False)
+    if n <= SMALL_N:
+        labels = _components_small(pts.tolist(), link_distance_m)
+    else:
+        pairs = cKDTree(pts).query_pairs(r=link_distance_m, output_type="ndarray")
+        graph = coo_matrix((np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        # Components are numbered by a search from the lowest unvisited node, so
+        # in order of each one's first point already.
+        _, labels = connected_components(graph, directed=False)
     sizes = np.bincount(labels)
     keep = sizes >= min_points
     renumber = np.cumsum(keep) - 1
     out: IntArray = np.where(keep[labels], renumber[labels], NOISE).astype(np.intp)
     return out
+
+
+def _components_small(points_ne_m: list[list[float]], link_distance_m: float) -> IntArray:
+    """Connected-component labels of the points' link graph (gap <= ``link_distance_m`` [m]), brute force.
+
+    Numbered as ``connected_components`` numbers them: a search from the
+    lowest unlabelled point, so in order of each component's first point.
+    """
+    n = len(points_ne_m)
+    limit_m2 = link_distance_m * link_distance_m
+    labels = [-1] * n
+    count = 0
+    for seed in range(n):
+        if labels[seed] >= 0:
+            continue
+        labels[seed] = count
+        stack = [seed]
+        while stack:
+            i = stack.pop()
+            xi, yi = points_ne_m[i]
+            for j in range(n):
+                if labels[j] < 0:
+                    dx, dy = xi - points_ne_m[j][0], yi - points_ne_m[j][1]
+                    if dx * dx + dy * dy <= limit_m2:
+                        labels[j] = count
+                        stack.append(j)
+        count += 1
+    return np.array(labels, dtype=np.intp)
