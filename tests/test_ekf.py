@@ -324,3 +324,25 @@ def test_a_beacon_range_shrinks_the_uncertainty_along_its_line_of_sight(k: Model
     assert after[X, X] < 0.1 * before[X, X]  # north: along the line of sight
     assert after[Y, Y] > 0.9 * before[Y, Y]  # east: across it, barely touched
     assert not ekf.update_range(0.2, (100.0, 0.0), 160.0, 0.5)  # 60 m off: gated
+
+
+def test_the_update_is_filterpys_bit_for_bit() -> None:
+    """_kalman_update does ExtendedKalmanFilter.update's arithmetic: the same posterior, to the last bit."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    from autonomy.estimation.ekf import _kalman_update
+
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        m = 1 + trial % 2
+        A = rng.normal(size=(9, 9))
+        P = A @ A.T + np.eye(9)
+        H = rng.normal(size=(m, 9))
+        R = np.diag(rng.uniform(0.01, 1.0, m))
+        y = rng.normal(size=(m, 1))
+        x = rng.normal(size=(9, 1))
+        f = ExtendedKalmanFilter(dim_x=9, dim_z=m)
+        f.x, f.P = x.copy(), P.copy()
+        f.update(y, lambda _x, H=H: H, lambda _x, m=m: np.zeros((m, 1)), R=R, residual=np.subtract)
+        x_post, P_post = _kalman_update(x, P, H, y, R)
+        assert np.array_equal(x_post, f.x) and np.array_equal(P_post, f.P)

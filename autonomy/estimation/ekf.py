@@ -1,10 +1,11 @@
 """The navigation EKF: dead reckoning on DVL and heading, fixes at the surface, the water current.
 
-filterpy's ``ExtendedKalmanFilter`` holds x and P and does the updates; its
-predict is linear, so the nonlinear propagation and its Jacobian are ours
-(:mod:`autonomy.estimation.process`), written into the filterpy object's x
-and P.  Every measurement is asynchronous: the filter predicts to its time
-stamp, then updates.
+filterpy's ``ExtendedKalmanFilter`` holds x and P, and the update is its
+arithmetic (:func:`_kalman_update`, the same operations without its
+bookkeeping); its predict is linear, so the nonlinear propagation and its
+Jacobian are ours (:mod:`autonomy.estimation.process`), written into the
+filterpy object's x and P.  Every measurement is asynchronous: the filter
+predicts to its time stamp, then updates.
 
 Every update is gated: the normalised innovation squared y' S^-1 y is
 compared with the chi-square quantile of ``gate_probability`` for the
@@ -34,6 +35,7 @@ from typing import Annotated, Any
 
 import numpy as np
 import pymap3d
+import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import NDArray
 from pydantic import Field
@@ -41,7 +43,22 @@ from scipy.linalg.lapack import dgesv, dpotrf
 from scipy.stats import chi2
 
 from autonomy.estimation.measurements import ahrs_H, ahrs_h, dvl_H, dvl_h, position_H, position_h, range_H, range_h
-from autonomy.estimation.process import BIAS, CE, CN, N_STATES, PSI, R, U, V, X, Y, discretise, jacobian, propagate
+from autonomy.estimation.process import (
+    BIAS,
+    CE,
+    CN,
+    N_STATES,
+    PSI,
+    R,
+    U,
+    V,
+    X,
+    Y,
+    discretise,
+    identity,
+    jacobian,
+    propagate,
+)
 from autonomy.records import Estimate
 from bridge.records import (
     ActuatorFrame,
@@ -149,6 +166,30 @@ def _is_pd(P: NDArray[np.float64]) -> bool:
         return False
     _, info = dpotrf(P, lower=1, clean=0)
     return bool(info == 0)
+
+
+def _kalman_update(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],
+    H: NDArray[np.float64],
+    y: NDArray[np.float64],
+    R_: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The posterior (x (9, 1), P) of an innovation ``y`` (m, 1): filterpy's EKF update, operation for operation.
+
+    ``ExtendedKalmanFilter.update`` computes exactly this (Joseph form, its
+    ``np.dot`` calls in its order, so the same bits), and then deep-copies z
+    and copies the posterior into attributes nothing here reads: at a 2-vector
+    that bookkeeping, with the calls to the h and H we pass it, cost as much
+    as the arithmetic.  test_ekf holds the two to the same bits.
+    """
+    PHT = np.dot(P, H.T)
+    S = np.dot(H, PHT) + R_
+    K = PHT.dot(scipy.linalg.inv(S, check_finite=False))  # S is finite: P is (checked in _set), so are H, R
+    x_post = x + np.dot(K, np.subtract(y, 0.0))  # filterpy's residual(z, h(x)), our h(x) being 0 (y is z - h)
+    I_KH = identity(N_STATES) - np.dot(K, H)
+    P_post = np.dot(I_KH, P).dot(I_KH.T) + np.dot(K, R_).dot(K.T)
+    return x_post, P_post
 
 
 class NavigationEkf:
@@ -391,9 +432,8 @@ class NavigationEkf:
         self.last_nis[sensor] = nis
         if not nis <= self._gate[len(z)]:
             return self._reject(sensor, "gate", t_s, nis)
-        self._ekf.dim_z = len(z)
-        self._ekf.update(y.reshape(-1, 1), lambda _x: H, lambda _x: np.zeros((len(z), 1)), R=R_, residual=np.subtract)
-        self._set(np.asarray(self._ekf.x).ravel(), np.asarray(self._ekf.P))
+        x_post, P_post = _kalman_update(self._ekf.x, P, H, y.reshape(-1, 1), R_)
+        self._set(x_post.ravel(), P_post)
         self.accepted[sensor] += 1
         self.last_seen[sensor] = t_s
         return True

@@ -29,7 +29,7 @@ from vehicle_model import ModelCoefficients
 from vehicle_model.dynamics import state_derivative_floats
 from vehicle_model.integrate import rk4_floats
 
-__all__ = ["N_STATES", "discretise", "jacobian", "propagate", "state_rate"]
+__all__ = ["N_STATES", "discretise", "identity", "jacobian", "propagate", "state_rate"]
 
 N_STATES = 9
 X, Y, PSI, U, V, R, CN, CE, BIAS = range(9)
@@ -103,7 +103,7 @@ def jacobian(
 
 
 @cache
-def _identity(n: int) -> NDArray[np.float64]:
+def identity(n: int) -> NDArray[np.float64]:
     """I (n, n), made once (read-only): discretise runs every prediction step."""
     eye = np.eye(n)
     eye.flags.writeable = False
@@ -123,6 +123,6 @@ def discretise(
     does not when the yaw-rate damping times dt is near one (it went indefinite here).
     """
     Adt = A * dt_s
-    F = _identity(A.shape[0]) + Adt + 0.5 * Adt @ Adt
+    F = identity(A.shape[0]) + Adt + 0.5 * Adt @ Adt
     Qd = 0.5 * (F @ Qc @ F.T + Qc) * dt_s
     return F, 0.5 * (Qd + Qd.T)
