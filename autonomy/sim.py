@@ -22,11 +22,13 @@ daemon starts (:func:`_restarted_loop`) on the same ports, with a new log.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import math
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -518,33 +520,34 @@ def run_scenario(
     wall0 = time.perf_counter()
     steps = math.floor(scenario.duration_s / PHYSICS_DT_S + 1e-9)
     t = 0.0
-    for k in range(1, steps + 1):
-        t = round(k * PHYSICS_DT_S, 9)
-        clock_t[0] = t
-        for v in vehicles:
-            v.board.step(t)
-        decided = channel.advance(t)
-        _acoustic_noise(plan, channel, decided, t)
-        if k % CONTROL_EVERY == 0:
-            crashes.step(t, vehicles, fleet)
+    with _frozen_heap():
+        for k in range(1, steps + 1):
+            t = round(k * PHYSICS_DT_S, 9)
+            clock_t[0] = t
             for v in vehicles:
-                if v.loop is None:
-                    v.drain()
-                    v.ticks.append(None)
-                else:
-                    v.ticks.append(v.loop.tick(t))
-                s = v.emulator.state
-                v.truth.append((t, s.x_m, s.y_m))
-                v.submerged.append(v.emulator.depth_state is DepthState.SUBMERGED)
-            running = [v.loop for v in vehicles if v.loop is not None]
-            if all(loop.mode is MissionMode.RECOVERY for loop in running) and not crashes.pending_restart(vehicles):
-                break
-        if speedup is not None:
-            ahead = t / speedup - (time.perf_counter() - wall0)
-            if ahead > 0:
-                time.sleep(ahead)
-        if progress is not None and k % 200 == 0:
-            progress(t, scenario.duration_s)
+                v.board.step(t)
+            decided = channel.advance(t)
+            _acoustic_noise(plan, channel, decided, t)
+            if k % CONTROL_EVERY == 0:
+                crashes.step(t, vehicles, fleet)
+                for v in vehicles:
+                    if v.loop is None:
+                        v.drain()
+                        v.ticks.append(None)
+                    else:
+                        v.ticks.append(v.loop.tick(t))
+                    s = v.emulator.state
+                    v.truth.append((t, s.x_m, s.y_m))
+                    v.submerged.append(v.emulator.depth_state is DepthState.SUBMERGED)
+                running = [v.loop for v in vehicles if v.loop is not None]
+                if all(loop.mode is MissionMode.RECOVERY for loop in running) and not crashes.pending_restart(vehicles):
+                    break
+            if speedup is not None:
+                ahead = t / speedup - (time.perf_counter() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
+            if progress is not None and k % 200 == 0:
+                progress(t, scenario.duration_s)
     wall = time.perf_counter() - wall0
     crashes.finish(t, vehicles)
     for v in vehicles:
@@ -574,6 +577,25 @@ def run_scenario(
     except Exception as exc:  # the picture is a convenience: a plotting failure must not lose the summary
         (out_dir / "tracks.error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
     return SimResult(summary, out_dir)
+
+
+@contextlib.contextmanager
+def _frozen_heap() -> Iterator[None]:
+    """The objects alive when the run starts left out of the garbage collector's scans until it ends.
+
+    A full collection walks every tracked object, and at the start of a run
+    those are about 140 000 (mostly the imported libraries' and the fleet's),
+    none of which becomes garbage while the fleet flies: frozen
+    (``gc.freeze``), they are not walked, and the full collections of a
+    paper-fig6 run cost a third as much.  They go back to the collector
+    afterwards, so a process that runs many scenarios (the tests) frees them
+    as before.
+    """
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 _SEND_SIDE_DROPS = frozenset({"non_finite_command", "stale", "queue_full", "invalid"})
