@@ -500,6 +500,16 @@ def _acoustic_noise(plan: FaultPlan, channel: MemoryAcousticChannel, decided: li
                 channel.transport(vid).deliver(frame)
 
 
+def _waiting_for_pick_up(v: _Vehicle) -> bool:
+    """In RECOVERY and at the surface: that vehicle's mission is over.
+
+    RECOVERY from D (the end of the path) is entered at the surface, but a failsafe's or an operator's
+    RECOVERY is entered at depth and surfaces after it (once its SURFACE frame is on air): a run that
+    stopped at the mode change would never show the surfacing it prescribes.
+    """
+    return v.loop is not None and v.loop.mode is MissionMode.RECOVERY and v.emulator.depth_state is DepthState.SURFACED
+
+
 def run_scenario(
     scenario: Scenario,
     params: VehicleParams,
@@ -536,8 +546,8 @@ def run_scenario(
                 s = v.emulator.state
                 v.truth.append((t, s.x_m, s.y_m))
                 v.submerged.append(v.emulator.depth_state is DepthState.SUBMERGED)
-            running = [v.loop for v in vehicles if v.loop is not None]
-            if all(loop.mode is MissionMode.RECOVERY for loop in running) and not crashes.pending_restart(vehicles):
+            running = [v for v in vehicles if v.loop is not None]
+            if all(_waiting_for_pick_up(v) for v in running) and not crashes.pending_restart(vehicles):
                 break
         if speedup is not None:
             ahead = t / speedup - (time.perf_counter() - wall0)

@@ -801,3 +801,64 @@ def test_a_lost_link_holds_the_fleet_and_it_flies_on_once_it_hears_again(
     assert held and loss["active_from_s"] + 120.0 - 15.0 < held[0] < loss["active_until_s"]
     assert resumed and loss["active_until_s"] <= resumed[0] < loss["active_until_s"] + 30.0
     assert summary["reached_goal"] is True and summary["collisions"] == 0
+
+
+def _modes_after(out: Path, vid: int, t_s: float) -> list[tuple[float, str]]:
+    """That vehicle's own mode changes (its /mode topic) from ``t_s`` on."""
+    return [(t, p["mode"]) for _, t, p in _messages(out / f"vehicle-{vid}.mcap", ("/mode",)) if t >= t_s]
+
+
+@pytest.mark.slow
+def test_a_link_lost_for_good_trips_the_hold_at_120_s_and_the_recovery_at_600_s_of_silence_on_every_vehicle(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    summary = _summary(_flown("acoustic-silence-long", tmp_path_factory))
+    loss = summary["faults"][0]
+    for vid in (1, 2, 3):
+        trips = [a for a in summary["failsafe_actions"] if a["vehicle"] == vid]
+        assert [(a["failsafe"], a["response"]) for a in trips] == [
+            ("acoustic_silent", "loiter"),
+            ("acoustic_silent_long", "recover"),
+        ], vid
+        hold, recover = trips[0]["t_s"], trips[1]["t_s"]
+        # both counted from the last frame heard, at most a TDMA cycle (14 s) before the loss began
+        assert loss["active_from_s"] + 120.0 - 15.0 < hold <= loss["active_from_s"] + 120.0 + 0.1, vid
+        assert recover - hold == pytest.approx(600.0 - 120.0, abs=0.15), vid
+
+
+@pytest.mark.slow
+def test_a_link_lost_for_good_holds_each_vehicle_in_loiter_then_ends_its_mission_in_recovery(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    out = _flown("acoustic-silence-long", tmp_path_factory)
+    summary = _summary(out)
+    assert [m["mode"] for m in summary["mode_trace"]] == ["LOITER", "A", "LOITER", "RECOVERY"]
+    assert summary["expect_ok"] is True, summary["expect_failures"]
+    for vid in (1, 2, 3):
+        hold, recover = (a["t_s"] for a in summary["failsafe_actions"] if a["vehicle"] == vid)
+        # nothing heard again: no LINK_REGAINED, so the hold is never left for the path
+        assert _modes_after(out, vid, hold) == [(hold, "LOITER"), (recover, "RECOVERY")], vid
+    assert summary["final_modes"] == {"1": "RECOVERY", "2": "RECOVERY", "3": "RECOVERY"}
+    assert summary["reached_goal"] is False  # the mission ended short of the last waypoint
+
+
+@pytest.mark.slow
+def test_a_link_lost_for_good_surfaces_every_vehicle_in_recovery_and_the_run_ends_once_all_are_up(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    out = _flown("acoustic-silence-long", tmp_path_factory)
+    summary = _summary(out)
+    surfaced_at = []
+    for vid in (1, 2, 3):
+        (recover,) = (
+            a["t_s"]
+            for a in summary["failsafe_actions"]
+            if a["failsafe"] == "acoustic_silent_long" and a["vehicle"] == vid
+        )
+        log = _messages(out / f"vehicle-{vid}.mcap", ("/sensor/depth_state",))
+        states = [(t, p["state"]) for _, t, p in log if t >= recover]
+        assert [state for _, state in states] == ["surfacing", "surfaced"], vid
+        surfaced_at.append(states[-1][0])
+    # RECOVERY is entered at depth here: the run goes on until every vehicle waits at the surface
+    assert summary["sim_time_s"] == pytest.approx(max(surfaced_at), abs=0.11)
+    assert summary["collisions"] == 0
