@@ -184,6 +184,51 @@ def test_the_ground_stations_modes_reach_the_automaton(harness: Harness) -> None
     assert harness.emulated.board.emulator.depth_state is not DepthState.SUBMERGED
 
 
+def test_the_ground_station_releases_its_hold_with_mission_start(harness: Harness) -> None:
+    gcs = Gcs(harness.gcs_port)
+    custom = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    gcs.command(mavlink.MAV_CMD_DO_SET_MODE, custom, float(MissionMode.LOITER))
+    harness.run(0.1)
+    assert harness.daemon.vehicle_status(harness.daemon.clock()).operator_hold
+    gcs.command(mavlink.MAV_CMD_MISSION_START)
+    harness.run(0.1)
+    assert harness.mode() is MissionMode.A and harness.said("operator resume: LOITER -> A")
+    assert gcs.acks() == [
+        (mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_RESULT_ACCEPTED),
+        (mavlink.MAV_CMD_MISSION_START, mavlink.MAV_RESULT_ACCEPTED),
+    ]
+
+
+def test_mission_start_during_the_mission_without_a_hold_is_temporarily_rejected(harness: Harness) -> None:
+    gcs = Gcs(harness.gcs_port)
+    gcs.command(mavlink.MAV_CMD_MISSION_START)  # the start's LOITER, assembling: not the operator's
+    harness.run(0.1)
+    assert harness.mode() is MissionMode.LOITER and not harness.said("operator resume")
+    assert gcs.acks() == [(mavlink.MAV_CMD_MISSION_START, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
+
+
+@pytest.mark.parametrize(
+    "harness", ["[failsafe]\nacoustic_silent_loiter_s = 1.0\nacoustic_silent_surface_s = 600.0\n"], indirect=True
+)
+def test_a_lost_links_hold_is_not_released_by_mission_start(harness: Harness) -> None:
+    # Alone on the link, vehicle 1 hears no neighbour: once assembled (A) the failsafe holds it (LOITER),
+    # and while the silence lasts would hold it again at once; that hold is not the operator's to release.
+    loop = harness.daemon.loop
+    assert loop is not None
+    for _ in range(60):
+        harness.run(2.0)
+        if MissionMode.A in [mode for _, mode, _ in loop.mode_changes] and loop.mode is MissionMode.LOITER:
+            break
+    assert [mode for _, mode, _ in loop.mode_changes][-2:] == [MissionMode.A, MissionMode.LOITER], loop.mode_changes
+    assert harness.said("failsafe acoustic_silent")
+    assert not harness.daemon.vehicle_status(harness.daemon.clock()).operator_hold
+    gcs = Gcs(harness.gcs_port)
+    gcs.command(mavlink.MAV_CMD_MISSION_START)
+    harness.run(0.1)
+    assert harness.mode() is MissionMode.LOITER
+    assert gcs.acks() == [(mavlink.MAV_CMD_MISSION_START, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
+
+
 def test_a_forced_disarm_during_the_mission_aborts(harness: Harness) -> None:
     gcs = Gcs(harness.gcs_port)
     gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)  # not forced: refused while the mission runs

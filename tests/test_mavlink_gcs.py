@@ -22,6 +22,7 @@ from bridge.mavlink.gcs import (
     GroundStationLink,
     MissionStartRequested,
     ModeRequested,
+    ResumeRequested,
     TelemetryRates,
     VehicleStatus,
 )
@@ -414,6 +415,37 @@ def test_mission_start_armed_with_a_mission_is_accepted(pair: tuple[GroundStatio
     )
 
 
+def test_mission_start_during_a_running_mission_is_temporarily_rejected(
+    pair: tuple[GroundStationLink, Gcs, Clock],
+) -> None:
+    upload_minimal_mission(pair[0], pair[1])
+    assert command_result(pair, mavlink.MAV_CMD_MISSION_START, armed=True, mode=MissionMode.A) == (
+        mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+        [],
+    )
+
+
+def test_mission_start_in_a_loiter_that_is_not_the_operators_hold_is_temporarily_rejected(
+    pair: tuple[GroundStationLink, Gcs, Clock],
+) -> None:
+    upload_minimal_mission(pair[0], pair[1])
+    assert command_result(pair, mavlink.MAV_CMD_MISSION_START, armed=True, mode=MissionMode.LOITER) == (
+        mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+        [],
+    )
+
+
+def test_mission_start_in_the_operators_hold_is_accepted_as_a_resume(
+    pair: tuple[GroundStationLink, Gcs, Clock],
+) -> None:
+    upload_minimal_mission(pair[0], pair[1])
+    held = {"armed": True, "mode": MissionMode.LOITER, "operator_hold": True}
+    assert command_result(pair, mavlink.MAV_CMD_MISSION_START, **held) == (
+        mavlink.MAV_RESULT_ACCEPTED,
+        [ResumeRequested()],
+    )
+
+
 def test_a_loaded_mission_is_downloadable_and_startable(pair: tuple[GroundStationLink, Gcs, Clock]) -> None:
     link, gcs, _ = pair
     mission = waypoint_mission(link.geometry, ((0.0, 0.0), (700.0, 0.0)), (2.0, 2.0))
@@ -446,6 +478,41 @@ def test_do_set_mode_to_an_operator_mode_is_requested(pair: tuple[GroundStationL
     assert command_result(pair, mavlink.MAV_CMD_DO_SET_MODE, flag, MissionMode.LOITER.value) == (
         mavlink.MAV_RESULT_ACCEPTED,
         [ModeRequested(MissionMode.LOITER)],
+    )
+
+
+def test_do_set_mode_to_the_mode_the_vehicle_is_in_is_accepted_without_event(
+    pair: tuple[GroundStationLink, Gcs, Clock],
+) -> None:
+    flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert command_result(
+        pair, mavlink.MAV_CMD_DO_SET_MODE, flag, MissionMode.RECOVERY.value, mode=MissionMode.RECOVERY
+    ) == (
+        mavlink.MAV_RESULT_ACCEPTED,
+        [],
+    )
+
+
+def test_do_set_mode_loiter_in_a_loiter_not_held_puts_the_operators_hold_on(
+    pair: tuple[GroundStationLink, Gcs, Clock],
+) -> None:
+    flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert command_result(
+        pair, mavlink.MAV_CMD_DO_SET_MODE, flag, MissionMode.LOITER.value, mode=MissionMode.LOITER
+    ) == (
+        mavlink.MAV_RESULT_ACCEPTED,
+        [ModeRequested(MissionMode.LOITER)],
+    )
+
+
+def test_do_set_mode_loiter_in_the_operators_hold_is_accepted_without_event(
+    pair: tuple[GroundStationLink, Gcs, Clock],
+) -> None:
+    flag = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    held = {"mode": MissionMode.LOITER, "operator_hold": True}
+    assert command_result(pair, mavlink.MAV_CMD_DO_SET_MODE, flag, MissionMode.LOITER.value, **held) == (
+        mavlink.MAV_RESULT_ACCEPTED,
+        [],
     )
 
 

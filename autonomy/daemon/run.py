@@ -96,6 +96,7 @@ from autonomy.mission import MissionEvent
 from autonomy.parameters import VEHICLE_PARAMETERS, mpc_config
 from autonomy.records import Estimate
 from autonomy.vehicle import VehicleLoop, VehicleTick
+from autonomy.vehicle.failsafe import FailsafeKind
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.modem import AcousticModem
@@ -113,6 +114,7 @@ from bridge.mavlink.gcs import (
     MissionStartRequested,
     ModeRequested,
     ParameterChanged,
+    ResumeRequested,
     VehicleStatus,
 )
 from bridge.mavlink.mission import waypoint_mission
@@ -674,6 +676,7 @@ class VehicleDaemon:
             figures=tuple(figures),
             home_ned_m=(self.mission.start[0], self.mission.start[1]),
             estimator_healthy=health is Health.OK,
+            operator_hold=self.loop is not None and _operator_holds(self.loop),
         )
 
     def _ground_station(self, t: float) -> None:
@@ -687,6 +690,8 @@ class VehicleDaemon:
             self._on_arm(event.armed, t)
         elif isinstance(event, MissionStartRequested):
             self._on_mission_start(t)
+        elif isinstance(event, ResumeRequested):
+            self._on_resume(t)
         elif isinstance(event, ModeRequested | AbortRequested):
             self._on_mode(MissionMode.ABORT if isinstance(event, AbortRequested) else event.mode, t)
         elif isinstance(event, MissionReplaced):
@@ -734,6 +739,14 @@ class VehicleDaemon:
                 self._pre_ekf.restore(self.clock(), old.x, old.P)
             self._start_wanted = True
             self._tell("new mission requested: starting")
+
+    def _on_resume(self, t: float) -> None:
+        if self.loop is None:  # the link accepts it only from a running mission's status: a stale one
+            self._tell("resume ignored: the mission has not started", mavlink.MAV_SEVERITY_WARNING)
+            return
+        before = self.loop.mode
+        self.loop.raise_event(MissionEvent.OPERATOR_RESUME, t)
+        self._tell(f"operator resume: {before.name} -> {self.loop.mode.name}")
 
     def _on_mode(self, mode: MissionMode, t: float) -> None:
         if self.loop is None:
@@ -856,6 +869,21 @@ class VehicleDaemon:
             except (OSError, RasauvError) as exc:
                 self.say(f"while closing: {exc}")
         self.notifier.close()
+
+
+def _operator_holds(loop: VehicleLoop) -> bool:
+    """Whether the loop's LOITER is the operator's hold (DO_SET_MODE LOITER), which MISSION_START releases.
+
+    The automaton marks a lost link's hold as it marks the operator's (LINK_REGAINED ends either); while
+    every neighbour is still silent the failsafe would put a released hold straight back, so that one is
+    not the operator's to release.
+    """
+    automaton = loop.mission.automaton
+    return (
+        automaton.mode is MissionMode.LOITER
+        and automaton.operator_hold
+        and FailsafeKind.ACOUSTIC_SILENT not in loop.failsafe.active
+    )
 
 
 def _event_parameters(event: GcsEvent) -> dict[str, object]:

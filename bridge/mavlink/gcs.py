@@ -28,11 +28,14 @@ COMPONENT_ARM_DISARM p1=1       ACCEPTED (ArmChanged(True) unless armed); TEMPOR
                                 if system_status is CRITICAL or EMERGENCY
 COMPONENT_ARM_DISARM p1=0       ACCEPTED (ArmChanged(False) if armed); TEMPORARILY_REJECTED
                                 while a mission runs unless p2 = 21196 (force, as ArduPilot)
-MISSION_START                   DENIED with no mission; TEMPORARILY_REJECTED disarmed or already
-                                running; else ACCEPTED, MissionStartRequested
+MISSION_START                   DENIED with no mission; TEMPORARILY_REJECTED disarmed; while a
+                                mission runs: ACCEPTED, ResumeRequested in an operator's hold
+                                (``VehicleStatus.operator_hold``), else TEMPORARILY_REJECTED;
+                                else ACCEPTED, MissionStartRequested
 DO_SET_MODE                     p1 must carry MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and p2 be IDLE,
                                 LOITER, RECOVERY or ABORT (A-D are the automaton's own): ACCEPTED,
-                                ModeRequested; else DENIED
+                                ModeRequested (none for the mode it is in, but for LOITER until
+                                the operator's hold is on); else DENIED
 NAV_RETURN_TO_LAUNCH            ACCEPTED, AbortRequested (abort and surface)
 GET_HOME_POSITION               ACCEPTED and HOME_POSITION; FAILED with no home
 SET_MESSAGE_INTERVAL            ACCEPTED for a telemetry message, interval -1 (off), 0 (default)
@@ -93,6 +96,7 @@ __all__ = [
     "MissionStartRequested",
     "ModeRequested",
     "ParameterChanged",
+    "ResumeRequested",
     "TelemetryRates",
     "VehicleStatus",
 ]
@@ -219,6 +223,10 @@ class VehicleStatus:
     home_ned_m: tuple[float, float] | None = (0.0, 0.0)
     estimator_healthy: bool = True
     battery_fraction: float | None = None
+    operator_hold: bool = False
+    """The running mission is held where it is at the operator's word (DO_SET_MODE LOITER): MISSION_START
+    releases it.  False in any other LOITER (the start's assembly, a wait for a surfaced neighbour, a
+    lost link's hold), where there is nothing of the operator's to release."""
 
 
 @dataclass(frozen=True)
@@ -229,6 +237,11 @@ class ArmChanged:
 @dataclass(frozen=True)
 class MissionStartRequested:
     pass
+
+
+@dataclass(frozen=True)
+class ResumeRequested:
+    """MISSION_START during the mission, in the operator's hold: release it (the automaton's OPERATOR_RESUME)."""
 
 
 @dataclass(frozen=True)
@@ -246,6 +259,7 @@ GcsEvent: TypeAlias = (
     | MissionCleared
     | ArmChanged
     | MissionStartRequested
+    | ResumeRequested
     | ModeRequested
     | AbortRequested
     | ParameterChanged
@@ -530,9 +544,7 @@ class GroundStationLink:
         if command == mavlink.MAV_CMD_MISSION_START:
             if self.mission is None:
                 return mavlink.MAV_RESULT_DENIED, [], []
-            if not status.armed or status.mode in RUNNING_MODES:
-                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, [], []
-            return accepted, [MissionStartRequested()], []
+            return self._mission_start(status)
         if command == mavlink.MAV_CMD_DO_SET_MODE:
             return self._set_mode(p, status)
         if command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -550,6 +562,17 @@ class GroundStationLink:
         if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return accepted, [], [self._autopilot_version()]
         return mavlink.MAV_RESULT_UNSUPPORTED, [], []
+
+    def _mission_start(self, status: VehicleStatus) -> tuple[int, list[GcsEvent], list[MavMessage]]:
+        """Start a mission, or, during one, release the operator's hold (the only start a running mission has)."""
+        if not status.armed:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, [], []
+        if status.mode in RUNNING_MODES:
+            if status.operator_hold:
+                return mavlink.MAV_RESULT_ACCEPTED, [ResumeRequested()], []
+            # Running and not held: nothing to start or release now (it may be, once the operator holds it).
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, [], []
+        return mavlink.MAV_RESULT_ACCEPTED, [MissionStartRequested()], []
 
     def _arm(self, p: tuple[float, ...], status: VehicleStatus) -> tuple[int, list[GcsEvent], list[MavMessage]]:
         if p[0] == 1.0:
@@ -571,7 +594,10 @@ class GroundStationLink:
         }:
             return mavlink.MAV_RESULT_DENIED, [], []
         mode = MissionMode(int(custom))
-        return mavlink.MAV_RESULT_ACCEPTED, [] if mode == status.mode else [ModeRequested(mode)], []
+        # LOITER in a LOITER not yet held (the start's assembly, a wait for a surfaced neighbour) is not a
+        # no-op: it puts the operator's hold on, which only the operator's MISSION_START then releases.
+        already = mode == status.mode and (mode is not MissionMode.LOITER or status.operator_hold)
+        return mavlink.MAV_RESULT_ACCEPTED, [] if already else [ModeRequested(mode)], []
 
     def _set_interval(self, msg_id_f: float, interval_us: float) -> int:
         if not (math.isfinite(msg_id_f) and math.isfinite(interval_us)):
