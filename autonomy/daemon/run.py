@@ -741,7 +741,7 @@ class VehicleDaemon:
             self._tell("new mission requested: starting")
 
     def _on_resume(self, t: float) -> None:
-        if self.loop is None:  # the link accepts it only from a running mission's status: a stale one
+        if self.loop is None:  # the link grants it only on a status that showed the hold, which needs a loop
             self._tell("resume ignored: the mission has not started", mavlink.MAV_SEVERITY_WARNING)
             return
         before = self.loop.mode
