@@ -337,11 +337,12 @@ class VehicleLoop:
         self._apply(on_tick(self.mission, t_s), t_s)
         self._act_held(t_s)
         slot, decision = self._steer(t_s, est)
-        if decision is not None:
-            infeasible = decision.status is ControlStatus.INFEASIBLE
-            self._infeasible_since = (
-                (t_s if self._infeasible_since is None else self._infeasible_since) if infeasible else None
-            )
+        # No decision (stopped, at the surface, coasting to a still slot): no control was asked for, so none
+        # was infeasible. A timer left running over it tripped the abort on a vehicle already surfaced.
+        infeasible = decision is not None and decision.status is ControlStatus.INFEASIBLE
+        self._infeasible_since = (
+            (t_s if self._infeasible_since is None else self._infeasible_since) if infeasible else None
+        )
         self._tell_fleet(t_s, est)
         frame = self.modem.tick(t_s)
         if frame is not None:
