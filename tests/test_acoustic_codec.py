@@ -107,27 +107,6 @@ def test_modulo_time_tolerates_a_sender_clock_slightly_ahead() -> None:
     assert resolve_modulo_time(10.0, 1024.0, rx_t_s=1030.0, max_lead_s=16.0) == pytest.approx(1034.0)
 
 
-def test_a_nav_behind_the_first_waypoint_round_trips_its_negative_progress() -> None:
-    nav = NavMessage(3.0, -15.0, -6.0, 0.0, 0.4, -9.3, 0)  # launched 15 m short of the path's start
-    got = decode_frame(encode_frame(2, 0, [nav]), rx_t_s=3.5).messages[0]
-    assert isinstance(got, NavMessage)
-    assert got.progress_m == pytest.approx(-9.5)  # to the field's 0.5 m
-
-
-def test_progress_is_sent_from_2000_m_behind_to_20_km_along_and_refused_beyond() -> None:
-    for progress in (-2000.0, 20_000.0):
-        got = decode_frame(encode_frame(1, 0, [NavMessage(0.0, 0.0, 0.0, 0.0, 1.0, progress, 0)]), rx_t_s=0.0)
-        assert got.messages[0] == NavMessage(0.0, 0.0, 0.0, 0.0, 1.0, progress, 0)
-    with pytest.raises(InputError, match=r"progress_m: expected -2000\.0 \.\. 20000\.0, got -2000\.5"):
-        encode_frame(1, 0, [NavMessage(0.0, 0.0, 0.0, 0.0, 1.0, -2000.5, 0)])
-
-
-def test_the_modem_queues_a_nav_with_negative_progress() -> None:
-    modem = AcousticModem(2, MemoryAcousticTransport(2), TdmaSchedule.for_fleet([1, 2, 3]))
-    assert modem.send(NavMessage(3.0, -15.0, -6.0, 0.0, 0.4, -9.3, 0))
-    assert "drop.invalid" not in modem.counters and len(modem.queue.pending()) == 1
-
-
 def test_heading_near_pi_decodes_to_pi_not_minus_pi() -> None:
     nav = NavMessage(0.0, 0.0, 0.0, math.pi, 1.0, 0.0, 0)
     got = decode_frame(encode_frame(1, 0, [nav]), rx_t_s=0.0).messages[0]
@@ -196,16 +175,8 @@ def _recrc(body: bytes) -> bytes:
 
 def test_an_unknown_version_is_malformed() -> None:
     body = bytearray(encode_frame(1, 0, [SURFACE])[:-CRC_BYTES])
-    body[0] = (body[0] & 0x3F) | 0xC0  # version 3
-    with pytest.raises(MalformedFrameError, match="version 3"):
-        decode_frame(_recrc(bytes(body)), rx_t_s=0.0)
-
-
-def test_a_frame_of_the_layout_with_progress_from_0_is_malformed() -> None:
-    # Version 1 sent the same NAV codes for progress from 0 m: read as today's they would be 2000 m off.
-    body = bytearray(encode_frame(1, 0, [NAV])[:-CRC_BYTES])
-    body[0] = (body[0] & 0x3F) | 0x40  # version 1
-    with pytest.raises(MalformedFrameError, match="version 1: expected 2"):
+    body[0] = (body[0] & 0x3F) | 0x80  # version 2
+    with pytest.raises(MalformedFrameError, match="version 2"):
         decode_frame(_recrc(bytes(body)), rx_t_s=0.0)
 
 

@@ -75,9 +75,7 @@ __all__ = [
     "schema_of",
 ]
 
-FRAME_VERSION = 2
-"""2: NAV's progress_m from -2000 m (1: from 0).  Same bits, another meaning of the same codes: a vehicle
-of the other layout would read every progress 2000 m off, so the two refuse each other's frames instead."""
+FRAME_VERSION = 1
 VERSION_BITS = 2
 SOURCE_BITS = 4
 SEQUENCE_BITS = 12
@@ -205,11 +203,6 @@ class MessageSchema:
 NAV_TIME_PERIOD_S = 1024.0
 POSITION_LIMIT_M = 10_000.0
 """Positions relative to the mission origin; a REMUS 100 formation works well inside +-10 km."""
-PROGRESS_MIN_M = -2_000.0
-"""Along-path progress starts negative for a vehicle launched behind the first waypoint (-15 m on
-paper-fig6), whose NAV a field from 0 refused for its first ~16 s; 2 km behind is more than a launch
-needs, and [-2000, 20000] m at 0.5 m (44 001 codes) still takes 16 bits."""
-PROGRESS_MAX_M = 20_000.0
 
 SCHEMAS: dict[MessageType, MessageSchema] = {
     MessageType.NAV: MessageSchema(
@@ -221,7 +214,7 @@ SCHEMAS: dict[MessageType, MessageSchema] = {
             Field("y_m", -POSITION_LIMIT_M, POSITION_LIMIT_M, 0.5),
             Field("heading_rad", -math.pi, math.pi, 2.0 * math.pi / 512, circular=True, convert=_heading),
             Field("speed_mps", 0.0, 3.15, 0.05),
-            Field("progress_m", PROGRESS_MIN_M, PROGRESS_MAX_M, 0.5),
+            Field("progress_m", 0.0, 20_000.0, 0.5),
             Field("mode_seq", 0, 255, 1, convert=_as_int),
             Field("health", 0, 15, 1, convert=lambda v: NavHealth(round(v))),
         ),
