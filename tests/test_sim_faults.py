@@ -855,9 +855,10 @@ def test_a_link_lost_for_good_surfaces_every_vehicle_in_recovery_and_the_run_end
             if a["failsafe"] == "acoustic_silent_long" and a["vehicle"] == vid
         )
         log = _messages(out / f"vehicle-{vid}.mcap", ("/sensor/depth_state",))
-        states = [(t, p["state"]) for _, t, p in log if t >= recover]
-        assert [state for _, state in states] == ["surfacing", "surfaced"], vid
-        surfaced_at.append(states[-1][0])
+        states = [(t, p["state"]) for _, t, p in log if t >= recover]  # the board reports it once a second
+        changes = [st for i, (_, st) in enumerate(states) if i == 0 or st != states[i - 1][1]]
+        assert changes in (["surfacing", "surfaced"], ["submerged", "surfacing", "surfaced"]), vid
+        surfaced_at.append(next(t for t, st in states if st == "surfaced"))
     # RECOVERY is entered at depth here: the run goes on until every vehicle waits at the surface
     assert summary["sim_time_s"] == pytest.approx(max(surfaced_at), abs=0.11)
     assert summary["collisions"] == 0
