@@ -716,6 +716,7 @@ def test_a_restarted_daemon_resumes_its_snapshot_from_its_last_logged_estimate_a
     states = [p["state"] for _, _, p in _messages(out / "vehicle-3-restart-1.mcap", ("/sensor/depth_state",))]
     changes = [st for i, st in enumerate(states) if i == 0 or st != states[i - 1]]
     assert changes[:3] == ["surfacing", "diving", "submerged"]  # and up again at the end of the path
+    assert summary["reached_goal"] is True  # diving back under power, it catches the fleet up
     assert (out / "state-3" / "mission.json").is_file()
     first = next(p for topic, _, p in fresh if topic == "/estimate")
     assert first["t_s"] == pytest.approx(restart_s, abs=0.11)

@@ -783,7 +783,14 @@ class VehicleLoop:
         if nominal == 0.0:
             self.progress = ProgressState(t_s, self.progress.sigma_m, 0.0)
         slot = self._slot(self.id, t_s)
-        stopped = mode in _STOPPED_MODES or mode is MissionMode.D or self._depth is not DepthState.SUBMERGED
+        # Diving back into a mission flown at depth (_dive_back) is under power, as any AUV's dive is:
+        # its fins need the flow, and the fleet has flown on meanwhile.
+        diving_back = mode in _SUBMERGED_MODES and self._depth is DepthState.DIVING
+        stopped = (
+            mode in _STOPPED_MODES
+            or mode is MissionMode.D
+            or (self._depth is not DepthState.SUBMERGED and not diving_back)
+        )
         if stopped and not flying_up:
             # Coasting to a stop (D, RECOVERY) the rudder holds the path's heading: centred, the REMUS 100
             # is directionally unstable and curls off into a neighbour's lane (at the end of
