@@ -269,6 +269,50 @@ def test_operator_resume_while_a_neighbour_is_up_keeps_waiting_for_it() -> None:
     assert held == MissionState(M.LOITER, operator_hold=True)
 
 
+def test_operator_hold_survives_link_lost_and_link_regained() -> None:
+    held, _ = step(MissionState(M.A), E.OPERATOR_LOITER, CTX)
+    state, actions = step(held, E.LINK_LOST, CTX)
+    assert state == replace(held, link_hold=True) and actions == ()
+    state, actions = step(state, E.LINK_REGAINED, CTX)
+    assert state == held and actions == ()
+    assert step(state, E.OPERATOR_RESUME, CTX)[0] == MissionState(M.A)
+
+
+def test_a_link_hold_is_released_by_link_regained() -> None:
+    state, actions = step(MissionState(M.B, P.TRANSVERSAL_LINE), E.LINK_LOST, CTX)
+    assert state == MissionState(M.LOITER, P.TRANSVERSAL_LINE, link_hold=True)
+    assert actions == (Action(K.LOITER_HERE),)
+    state, actions = step(state, E.LINK_REGAINED, CTX)
+    assert state == MissionState(M.A)
+    assert actions == (Action(K.RESTORE_PATTERN), Action(K.RESUME_PATH))
+
+
+def test_a_link_hold_is_not_released_by_operator_resume() -> None:
+    link_held = MissionState(M.LOITER, link_hold=True)
+    assert step(link_held, E.OPERATOR_RESUME, CTX) == (link_held, ())
+    assert step(link_held, E.FORMATION_READY, CTX) == (link_held, ())
+
+
+def test_operator_resume_during_a_link_hold_lifts_the_operators_hold_and_waits_for_the_link() -> None:
+    state, _ = step(MissionState(M.A), E.LINK_LOST, CTX)
+    state, _ = step(state, E.OPERATOR_LOITER, CTX)
+    assert state.operator_hold and state.link_hold
+    state, actions = step(state, E.OPERATOR_RESUME, CTX)
+    assert state == MissionState(M.LOITER, link_hold=True) and actions == ()
+    assert step(state, E.LINK_REGAINED, CTX)[0] == MissionState(M.A)
+
+
+def test_a_link_lost_in_the_starts_assembly_is_no_hold() -> None:
+    assembling = MissionState(M.LOITER)
+    assert step(assembling, E.LINK_LOST, CTX) == (assembling, ())
+    assert step(assembling, E.FORMATION_READY, CTX)[0] == MissionState(M.A)
+
+
+def test_holds_are_only_ever_on_in_loiter() -> None:
+    for state in reachable(INITIAL_STATE, frozenset(MissionEvent)):
+        assert state.mode is M.LOITER or not (state.operator_hold or state.link_hold), state
+
+
 # Following a decision
 
 
@@ -363,6 +407,7 @@ def test_random_events_and_decisions_never_raise_nor_leave_the_modes(
         assert state.mode in MissionMode
         assert state.resume in (None, M.A, M.RECOVERY)
         assert state.mode is not M.D or state.resume is not None
+        assert state.mode is M.LOITER or not (state.operator_hold or state.link_hold)
         assert all(isinstance(a, Action) for a in actions)
         if before.mode is M.ABORT and state.mode is not M.ABORT:
             assert item is E.OPERATOR_RESET and not ctx.fault_active and state.mode is M.IDLE

@@ -31,6 +31,16 @@ vehicle's surfacing, RECOVERY at the end of the path.  While one vehicle is
 in D, the others are in LOITER with ``resume = A`` and ``subject`` naming the
 surfaced vehicle; REJOINED brings them back to A.
 
+Two holds keep a vehicle in LOITER, and each has its own release: the
+operator's (``operator_hold``: DO_SET_MODE LOITER, released by
+OPERATOR_RESUME) and the lost link's (``link_hold``: LINK_LOST, released by
+LINK_REGAINED).  Either may come first, both may be on at once, and the
+vehicle leaves LOITER only once both are off: a link that comes back does not
+end an operator's hold, and an operator's resume while every neighbour is
+still silent lifts the operator's hold only (the failsafe would put a vehicle
+sent on along the path straight back into its hold, LINK_LOST being a level
+event); the vehicle then goes on when the link returns.
+
 ABORT is absorbing except for OPERATOR_RESET (the operator, with no fault
 active, sends the vehicle to IDLE, from where START begins a new mission).
 """
@@ -217,7 +227,8 @@ class MissionState:
     vehicle's surfacing) returns: A or RECOVERY, None otherwise.  ``subject``
     is the surfacing vehicle (0: none, or all at the end of the path).
     ``operator_hold`` marks a LOITER the operator asked for: only
-    OPERATOR_RESUME ends it.
+    OPERATOR_RESUME ends it.  ``link_hold`` marks the lost link's LOITER (the
+    failsafe's): only LINK_REGAINED ends it.  Both are only ever on in LOITER.
     """
 
     mode: MissionMode = MissionMode.IDLE
@@ -225,6 +236,7 @@ class MissionState:
     resume: MissionMode | None = None
     subject: int = 0
     operator_hold: bool = False
+    link_hold: bool = False
 
 
 INITIAL_STATE = MissionState()
@@ -264,9 +276,13 @@ def always(state: MissionState, ctx: MissionContext) -> bool:
     return True
 
 
+def _held(state: MissionState) -> bool:
+    return state.operator_hold or state.link_hold
+
+
 def assembling(state: MissionState, ctx: MissionContext) -> bool:
-    """The LOITER at the start: not an operator's hold, not waiting for a surfaced vehicle."""
-    return not state.operator_hold and state.resume is None
+    """The LOITER at the start: not a hold (the operator's or a lost link's), not waiting for a surfaced vehicle."""
+    return not _held(state) and state.resume is None
 
 
 def is_subject(state: MissionState, ctx: MissionContext) -> bool:
@@ -280,8 +296,8 @@ def another_is_subject(state: MissionState, ctx: MissionContext) -> bool:
 
 
 def waiting_for_surfacing(state: MissionState, ctx: MissionContext) -> bool:
-    """Loitering while another vehicle is up, and the operator has not asked for a hold."""
-    return state.subject != 0 and state.resume is MissionMode.A and not state.operator_hold
+    """Loitering while another vehicle is up, and no hold (the operator's or a lost link's) besides."""
+    return state.subject != 0 and state.resume is MissionMode.A and not _held(state)
 
 
 def another_is_up(state: MissionState, ctx: MissionContext) -> bool:
@@ -290,8 +306,8 @@ def another_is_up(state: MissionState, ctx: MissionContext) -> bool:
 
 
 def held_while_surfacing(state: MissionState, ctx: MissionContext) -> bool:
-    """Loitering while another vehicle is up, and the operator has also asked for a hold."""
-    return state.subject != 0 and state.resume is MissionMode.A and state.operator_hold
+    """Loitering while another vehicle is up, and held besides (by the operator or a lost link)."""
+    return state.subject != 0 and state.resume is MissionMode.A and _held(state)
 
 
 def surfacing_one(state: MissionState, ctx: MissionContext) -> bool:
@@ -309,9 +325,19 @@ def end_and_everyone_surfaced(state: MissionState, ctx: MissionContext) -> bool:
     return end_of_mission(state, ctx) and (ctx.live_ids | {ctx.self_id}) <= (ctx.surfaced_ids | {ctx.self_id})
 
 
-def held_alone(state: MissionState, ctx: MissionContext) -> bool:
-    """A hold with no other vehicle up: the one a lost link (or an operator) put this vehicle in."""
-    return state.operator_hold and state.subject == 0
+def operator_held(state: MissionState, ctx: MissionContext) -> bool:
+    """The operator holds this vehicle (DO_SET_MODE LOITER), whatever else it waits for."""
+    return state.operator_hold
+
+
+def link_held(state: MissionState, ctx: MissionContext) -> bool:
+    """A lost link holds this vehicle, whatever else it waits for."""
+    return state.link_hold
+
+
+def link_held_alone(state: MissionState, ctx: MissionContext) -> bool:
+    """Only a lost link holds this vehicle: no operator's hold, no other vehicle up."""
+    return state.link_hold and not state.operator_hold and state.subject == 0
 
 
 def pattern_restored(state: MissionState, ctx: MissionContext) -> bool:
@@ -330,19 +356,23 @@ class Effect(Enum):
     KEEP = auto()
     """Nothing else changes."""
     CLEAR = auto()
-    """Forget resume, subject and any operator hold."""
+    """Forget resume, subject and both holds."""
     BEGIN_SURFACING = auto()
-    """Remember A as the return and ``surfacing_vehicle`` as the subject."""
+    """Remember A as the return and ``surfacing_vehicle`` as the subject (no hold)."""
     BEGIN_END = auto()
-    """Remember RECOVERY as the return; every vehicle is a subject (0)."""
-    HOLD = auto()
-    """Mark an operator's hold (keeps a surfacing in progress remembered)."""
-    RELEASE = auto()
-    """Lift the operator's hold (keeps a surfacing in progress remembered)."""
+    """Remember RECOVERY as the return; every vehicle is a subject (0) (no hold)."""
+    OPERATOR_HOLD = auto()
+    """Mark the operator's hold (keeps a surfacing in progress and a lost link's hold remembered)."""
+    OPERATOR_RELEASE = auto()
+    """Lift the operator's hold (keeps a surfacing in progress and a lost link's hold remembered)."""
+    LINK_HOLD = auto()
+    """Mark the lost link's hold (keeps an operator's hold remembered)."""
+    LINK_RELEASE = auto()
+    """Lift the lost link's hold (keeps an operator's hold and a surfacing in progress remembered)."""
     END_SURFACING = auto()
-    """The surfaced vehicle is back: forget it, keep any operator hold."""
+    """The surfaced vehicle is back: forget it, keep any hold."""
     BEGIN_FIX = auto()
-    """Remember A as the return and this vehicle as the subject: its own surfacing for a fix."""
+    """Remember A as the return and this vehicle as the subject: its own surfacing for a fix (no hold)."""
 
 
 @dataclass(frozen=True)
@@ -395,9 +425,11 @@ def _rows() -> tuple[Transition, ...]:
         T(M.LOITER, E.REJOINED, waiting_for_surfacing, M.A, (_a(K.RESUME_PATH),), Effect.END_SURFACING),
         T(M.LOITER, E.REJOINED, held_while_surfacing, M.LOITER, (), Effect.END_SURFACING),
         T(M.LOITER, E.REJOINED, always, M.LOITER),
-        T(M.LOITER, E.OPERATOR_LOITER, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.HOLD),
+        T(M.LOITER, E.OPERATOR_LOITER, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.OPERATOR_HOLD),
         # A resume while a neighbour is up only lifts the hold: leaving it behind would split the fleet.
-        T(M.LOITER, E.OPERATOR_RESUME, another_is_up, M.LOITER, (), Effect.RELEASE),
+        T(M.LOITER, E.OPERATOR_RESUME, another_is_up, M.LOITER, (), Effect.OPERATOR_RELEASE),
+        # Nor while the link is lost: the failsafe would hold the vehicle again at once; LINK_REGAINED goes on.
+        T(M.LOITER, E.OPERATOR_RESUME, link_held, M.LOITER, (), Effect.OPERATOR_RELEASE),
         T(M.LOITER, E.OPERATOR_RESUME, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH)), Effect.CLEAR),
         # A: data gathering along the path in the mission's pattern.
         T(M.A, E.OBSTACLE_IN_RANGE, always, M.B, (_a(K.SET_PATTERN, P.TRANSVERSAL_LINE), _a(K.CHARACTERISE))),
@@ -407,7 +439,12 @@ def _rows() -> tuple[Transition, ...]:
         T(M.A, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
         # The failsafes (autonomy/vehicle/failsafe.py): a fix on the estimator's behalf, a lost link.
         T(M.A, E.FIX_NEEDED, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_FIX),
-        T(M.LOITER, E.LINK_REGAINED, held_alone, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH)), Effect.CLEAR),
+        # The lost link's hold is the link's to end, the operator's the operator's: each release lifts its own.
+        # A link lost in the operator's hold is remembered, so that the operator's resume waits for the link.
+        T(M.LOITER, E.LINK_LOST, operator_held, M.LOITER, (), Effect.LINK_HOLD),
+        T(M.LOITER, E.LINK_LOST, always, M.LOITER),
+        T(M.LOITER, E.LINK_REGAINED, link_held_alone, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH)), Effect.CLEAR),
+        T(M.LOITER, E.LINK_REGAINED, link_held, M.LOITER, (), Effect.LINK_RELEASE),
         T(M.LOITER, E.LINK_REGAINED, always, M.LOITER),
         # B: characterise in a transversal line, then decide.
         T(M.B, E.PASSAGE_WIDE, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
@@ -433,8 +470,8 @@ def _rows() -> tuple[Transition, ...]:
         T(M.RECOVERY, E.OPERATOR_RESET, always, M.RECOVERY),
     ]
     for mode in (M.A, M.B, M.C):
-        rows.append(T(mode, E.OPERATOR_LOITER, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.HOLD))
-        rows.append(T(mode, E.LINK_LOST, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.HOLD))
+        rows.append(T(mode, E.OPERATOR_LOITER, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.OPERATOR_HOLD))
+        rows.append(T(mode, E.LINK_LOST, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.LINK_HOLD))
     for mode in (M.LOITER, M.A, M.B, M.C):
         rows.append(T(mode, E.LINK_LOST_LONG, always, M.RECOVERY, _RECOVER, Effect.CLEAR))
     for mode in _RUNNING:
@@ -479,7 +516,6 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.ALL_SURFACED,
             E.OPERATOR_RESET,
             E.FIX_NEEDED,
-            E.LINK_LOST,
         }
     ),
     # A passage decided outside B is stale; the depth events belong to D.
@@ -589,17 +625,21 @@ def _apply_effect(state: MissionState, effect: Effect, ctx: MissionContext) -> M
     if effect is Effect.KEEP:
         return state
     if effect is Effect.CLEAR:
-        return replace(state, resume=None, subject=0, operator_hold=False)
+        return replace(state, resume=None, subject=0, operator_hold=False, link_hold=False)
     if effect is Effect.BEGIN_SURFACING:
-        return replace(state, resume=MissionMode.A, subject=ctx.surfacing_vehicle, operator_hold=False)
+        return replace(state, resume=MissionMode.A, subject=ctx.surfacing_vehicle, operator_hold=False, link_hold=False)
     if effect is Effect.BEGIN_FIX:
-        return replace(state, resume=MissionMode.A, subject=ctx.self_id, operator_hold=False)
+        return replace(state, resume=MissionMode.A, subject=ctx.self_id, operator_hold=False, link_hold=False)
     if effect is Effect.BEGIN_END:
-        return replace(state, resume=MissionMode.RECOVERY, subject=0, operator_hold=False)
-    if effect is Effect.HOLD:
+        return replace(state, resume=MissionMode.RECOVERY, subject=0, operator_hold=False, link_hold=False)
+    if effect is Effect.OPERATOR_HOLD:
         return replace(state, operator_hold=True)
-    if effect is Effect.RELEASE:
+    if effect is Effect.OPERATOR_RELEASE:
         return replace(state, operator_hold=False)
+    if effect is Effect.LINK_HOLD:
+        return replace(state, link_hold=True)
+    if effect is Effect.LINK_RELEASE:
+        return replace(state, link_hold=False)
     # END_SURFACING
     return replace(state, resume=None, subject=0)
 
