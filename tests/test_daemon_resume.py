@@ -110,6 +110,19 @@ def test_a_snapshot_of_a_resumed_loop_is_the_snapshot_it_resumed_from(new_loop: 
     assert o.keep_clear_radius_m == pytest.approx(19.0, abs=1.5)
 
 
+def test_a_resumed_loop_keeps_the_operators_and_the_lost_links_holds_apart(
+    new_loop: Callable[[], VehicleLoop],
+) -> None:
+    for operator_hold, link_hold in ((True, False), (False, True), (True, True)):
+        snap = _snapshot(mode=MissionMode.LOITER, operator_hold=operator_hold, link_hold=link_hold)
+        loop = new_loop()
+        resume_loop(loop, snap, 300.0, None)
+        automaton = loop.mission.automaton
+        assert (automaton.operator_hold, automaton.link_hold) == (operator_hold, link_hold)
+        again = take_snapshot(loop, EPOCH, 300.0, armed=True)
+        assert (again.operator_hold, again.link_hold) == (operator_hold, link_hold)
+
+
 def test_a_resumed_loop_carries_on_in_its_mode_without_starting_again(new_loop: Callable[[], VehicleLoop]) -> None:
     loop = new_loop()
     resume_loop(loop, _snapshot(), 300.0, None)

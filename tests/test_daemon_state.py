@@ -73,6 +73,24 @@ def test_a_snapshot_round_trips_exactly(tmp_path: Path) -> None:
     assert load_snapshot(tmp_path, vehicle_id=1) == SNAP
 
 
+def test_a_snapshot_round_trips_both_holds(tmp_path: Path) -> None:
+    held = dataclasses.replace(SNAP, mode=MissionMode.LOITER, operator_hold=True, link_hold=True)
+    assert save_snapshot(tmp_path, held)
+    assert json.loads(_file(tmp_path).read_text())["link_hold"] is True
+    assert load_snapshot(tmp_path) == held
+
+
+def test_an_older_snapshot_without_link_hold_loads_with_no_link_hold(tmp_path: Path) -> None:
+    # Written before the operator's hold and a lost link's were kept apart.
+    held = dataclasses.replace(SNAP, mode=MissionMode.LOITER, operator_hold=True)
+    save_snapshot(tmp_path, held)
+    raw = json.loads(_file(tmp_path).read_text())
+    del raw["link_hold"]
+    _file(tmp_path).write_text(json.dumps(raw))
+    snap = load_snapshot(tmp_path)
+    assert snap == held and snap is not None and not snap.link_hold
+
+
 def test_the_file_is_readable_json_with_names_not_numbers(tmp_path: Path) -> None:
     save_snapshot(tmp_path, SNAP)
     raw = json.loads(_file(tmp_path).read_text())

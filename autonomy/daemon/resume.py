@@ -106,6 +106,7 @@ def take_snapshot(loop: VehicleLoop, epoch_utc_s: float, t_s: float, armed: bool
         resume=automaton.resume,
         subject_vehicle=automaton.subject,
         operator_hold=automaton.operator_hold,
+        link_hold=automaton.link_hold,
         highest_seq=coordinator.highest_seq,
         leg_index=leg,
         started_t_s=loop.mission_started_s,
@@ -116,7 +117,9 @@ def take_snapshot(loop: VehicleLoop, epoch_utc_s: float, t_s: float, armed: bool
 
 
 def _mission_of(loop: VehicleLoop, snap: MissionSnapshot, t_s: float) -> VehicleMission:
-    automaton = MissionState(snap.mode, snap.pattern, snap.resume, snap.subject_vehicle, snap.operator_hold)
+    automaton = MissionState(
+        snap.mode, snap.pattern, snap.resume, snap.subject_vehicle, snap.operator_hold, snap.link_hold
+    )
     config = loop.mission.coordinator.config
     latest = None
     if snap.decision_seq >= 1:

@@ -96,7 +96,6 @@ from autonomy.mission import MissionEvent
 from autonomy.parameters import VEHICLE_PARAMETERS, mpc_config
 from autonomy.records import Estimate
 from autonomy.vehicle import VehicleLoop, VehicleTick
-from autonomy.vehicle.failsafe import FailsafeKind
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.modem import AcousticModem
@@ -676,7 +675,8 @@ class VehicleDaemon:
             figures=tuple(figures),
             home_ned_m=(self.mission.start[0], self.mission.start[1]),
             estimator_healthy=health is Health.OK,
-            operator_hold=self.loop is not None and _operator_holds(self.loop),
+            # The automaton keeps the operator's hold apart from a lost link's: MISSION_START lifts it.
+            operator_hold=self.loop is not None and self.loop.mission.automaton.operator_hold,
         )
 
     def _ground_station(self, t: float) -> None:
@@ -869,21 +869,6 @@ class VehicleDaemon:
             except (OSError, RasauvError) as exc:
                 self.say(f"while closing: {exc}")
         self.notifier.close()
-
-
-def _operator_holds(loop: VehicleLoop) -> bool:
-    """Whether the loop's LOITER is the operator's hold (DO_SET_MODE LOITER), which MISSION_START releases.
-
-    The automaton marks a lost link's hold as it marks the operator's (LINK_REGAINED ends either); while
-    every neighbour is still silent the failsafe would put a released hold straight back, so that one is
-    not the operator's to release.
-    """
-    automaton = loop.mission.automaton
-    return (
-        automaton.mode is MissionMode.LOITER
-        and automaton.operator_hold
-        and FailsafeKind.ACOUSTIC_SILENT not in loop.failsafe.active
-    )
 
 
 def _event_parameters(event: GcsEvent) -> dict[str, object]:

@@ -82,8 +82,9 @@ class MissionSnapshot:
     ``waypoints_ne_m`` the path's (north, east) points, ``depths_m`` one depth
     per waypoint (m, positive down) or none; ``progress_m`` the virtual
     point's arc length sigma along the path.  ``mode``, ``pattern``,
-    ``resume``, ``subject_vehicle`` and ``operator_hold`` are the automaton's
-    :class:`~autonomy.mission.automaton.MissionState`; ``decision_seq`` the
+    ``resume``, ``subject_vehicle``, ``operator_hold`` and ``link_hold`` are the
+    automaton's :class:`~autonomy.mission.automaton.MissionState` (a snapshot
+    written before ``link_hold`` was kept loads with none); ``decision_seq`` the
     sequence number of the MODE decision followed, ``highest_seq`` the highest
     heard.  ``mission_pattern`` is the pattern the mission is flown in (what
     the automaton restores after a passage).  ``surfacings`` the scheduled
@@ -108,6 +109,7 @@ class MissionSnapshot:
     resume: MissionMode | None = None
     subject_vehicle: int = 0
     operator_hold: bool = False
+    link_hold: bool = False
     highest_seq: int = 0
     leg_index: int = 0
     armed: bool = False
@@ -148,6 +150,8 @@ class _SnapshotFile(BaseModel):
     resume: str | None
     subject_vehicle: Annotated[int, Field(ge=0, le=15)]
     operator_hold: bool
+    link_hold: bool = False
+    """Absent from a snapshot written before the two holds were kept apart: no lost link's hold."""
     highest_seq: Annotated[int, Field(ge=0)]
     leg_index: Annotated[int, Field(ge=0)]
     armed: bool
@@ -202,6 +206,7 @@ class _SnapshotFile(BaseModel):
             resume=None if self.resume is None else MissionMode[self.resume],
             subject_vehicle=self.subject_vehicle,
             operator_hold=self.operator_hold,
+            link_hold=self.link_hold,
             highest_seq=self.highest_seq,
             leg_index=self.leg_index,
             armed=self.armed,
@@ -238,6 +243,7 @@ def snapshot_record(snap: MissionSnapshot) -> dict[str, Any]:
         "resume": None if snap.resume is None else snap.resume.name,
         "subject_vehicle": snap.subject_vehicle,
         "operator_hold": snap.operator_hold,
+        "link_hold": snap.link_hold,
         "highest_seq": snap.highest_seq,
         "leg_index": snap.leg_index,
         "armed": snap.armed,
