@@ -24,6 +24,7 @@ from autonomy.mission.automaton import (
     always,
     follow,
     formation_view,
+    ignored_markdown,
     rows_for,
     step,
     table_markdown,
@@ -167,6 +168,12 @@ def test_docs_show_the_table_as_it_is() -> None:
     doc = (Path(__file__).parents[1] / "docs" / "automaton.md").read_text(encoding="utf-8")
     begin, end = "<!-- table:begin -->\n", "<!-- table:end -->"
     assert doc[doc.index(begin) + len(begin) : doc.index(end)] == table_markdown()
+
+
+def test_docs_show_the_ignored_events_as_they_are() -> None:
+    doc = (Path(__file__).parents[1] / "docs" / "automaton.md").read_text(encoding="utf-8")
+    begin, end = "<!-- ignored:begin -->\n", "<!-- ignored:end -->"
+    assert doc[doc.index(begin) + len(begin) : doc.index(end)] == ignored_markdown()
 
 
 # Missions

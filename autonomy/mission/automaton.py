@@ -72,6 +72,7 @@ __all__ = [
     "Transition",
     "follow",
     "formation_view",
+    "ignored_markdown",
     "rows_for",
     "step",
     "table_markdown",
@@ -730,6 +731,15 @@ def follow(
 
 def _action_text(action: Action) -> str:
     return action.kind.name if action.pattern is None else f"{action.kind.name}({action.pattern.name.lower()})"
+
+
+def ignored_markdown() -> str:
+    """:data:`IGNORED` as Markdown, one line per mode, events in declaration order (docs/automaton.md)."""
+    lines = ["| mode | ignored events |", "|---|---|"]
+    for mode in MissionMode:
+        names = ", ".join(e.name for e in MissionEvent if e in IGNORED[mode]) or "-"
+        lines.append(f"| {mode.name} | {names} |")
+    return "\n".join(lines) + "\n"
 
 
 def table_markdown() -> str:
