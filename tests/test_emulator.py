@@ -80,6 +80,12 @@ def test_the_depth_state_is_reported_once_a_second_unchanged(params: VehiclePara
     assert {f.state for f in frames} == {DepthState.SUBMERGED}
 
 
+@pytest.mark.parametrize("rate_hz", [0.0, -1.0, math.inf, math.nan])
+def test_a_report_rate_that_is_no_rate_is_refused_naming_it(params: VehicleParams, rate_hz: float) -> None:
+    with pytest.raises(ConfigError, match="depth_state rate"):
+        _emulator(params, depth_report_hz=rate_hz)
+
+
 def test_drifting_up_on_buoyancy_takes_the_slower_ascent_time(params: VehicleParams) -> None:
     emu = _emulator(params, surfacing_time_s=10.0, buoyant_ascent_time_s=40.0)
     emu.drift_up()

@@ -117,6 +117,8 @@ class EmulatorConfig:
 
     def period_steps(self, name: str, rate_hz: float) -> int:
         """A sensor rate as a whole number of physics steps."""
+        if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
+            raise ConfigError(f"emulator: {name} rate must be a finite rate > 0 Hz, got {rate_hz}")
         steps = round(1.0 / (rate_hz * self.dt_s))
         if steps < 1 or not math.isclose(steps * self.dt_s * rate_hz, 1.0, rel_tol=1e-6):
             raise ConfigError(
