@@ -4,19 +4,35 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint lock bench clean
 
-$(BIN)/.installed: pyproject.toml setup.py
+# Everything is installed at the versions of lock.txt, the build tools first, so that the project's own
+# build (no isolation) uses the locked setuptools too.
+LOCK := -c lock.txt
+
+$(BIN)/.installed: pyproject.toml setup.py lock.txt
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet $(LOCK) pip setuptools wheel
+	$(BIN)/python -m pip install --quiet $(LOCK) --no-build-isolation -e '.[dev]'
 	touch $@
 
 # MAVProxy, the real ground station of the interoperability tests, headless:
 # --no-deps skips its GUI stack (wxPython, matplotlib, opencv: ~600 MB).
+MAVPROXY := mavproxy pymavlink pyserial lxml fastcrc
 $(BIN)/.mavproxy: $(BIN)/.installed
-	$(BIN)/python -m pip install --quiet --no-deps mavproxy pymavlink pyserial lxml fastcrc
+	$(BIN)/python -m pip install --quiet $(LOCK) --no-deps $(MAVPROXY)
 	touch $@
+
+# Re-resolve every dependency in a scratch venv and freeze it into lock.txt (then run `make test`).
+lock:
+	rm -rf .lock-venv
+	$(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/python -m pip install --quiet --upgrade pip setuptools wheel
+	.lock-venv/bin/python -m pip install --quiet -e '.[dev,bench]'
+	.lock-venv/bin/python -m pip install --quiet --no-deps $(MAVPROXY)
+	{ grep '^#' lock.txt; .lock-venv/bin/pip freeze --all --exclude-editable | sort -f; } > lock.txt.new
+	mv lock.txt.new lock.txt
+	rm -rf .lock-venv
 
 # The main job: the paper's mission with three emulated vehicles (builds the
 # tables on the first run), leaving summary.json, an MCAP per vehicle and
@@ -24,7 +40,9 @@ $(BIN)/.mavproxy: $(BIN)/.installed
 run: $(BIN)/.installed
 	$(BIN)/rasauv sim
 
+# The lock first: an unpinned package is how a fresh clone went red before any test ran.
 lint: $(BIN)/.installed
+	$(BIN)/python .ci/check_lock.py
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
@@ -40,4 +58,4 @@ bench: $(BIN)/.installed
 	$(BIN)/rasauv bench model
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) .lock-venv .pytest_cache .mypy_cache .ruff_cache *.egg-info

@@ -481,8 +481,11 @@ def _kuhn_3d_location(
     a = np.maximum(np.maximum(f0, f1), f2)
     c = np.minimum(np.minimum(f0, f1), f2)
     b = (f0 + f1 + f2) - a - c
-    top = base + s0 + s1 + s2
-    return KuhnLocation3((base, base + step_max, top - step_min, top), a, b, c, excess)
+    # numpy's stubs (2.4) widen an intp array plus ``int | IntArray`` to float64; the values stay intp.
+    top: IntArray = np.add(base, s0 + s1 + s2, dtype=np.intp)
+    v1: IntArray = np.add(base, step_max, dtype=np.intp)
+    v2: IntArray = np.subtract(top, step_min, dtype=np.intp)
+    return KuhnLocation3((base, v1, v2, top), a, b, c, excess)
 
 
 def _kuhn_3d(flat: NDArray[Any], base: IntArray, fracs: list[FloatArray], flat_steps: list[_FlatStep]) -> FloatArray:
