@@ -6,14 +6,14 @@ BIN := $(VENV)/bin
 
 .PHONY: run test lint lock bench clean
 
-# Everything is installed at the versions of lock.txt, the build tools first, so that the project's own
-# build (no isolation) uses the locked setuptools too.
+# Everything is installed at the versions of lock.txt.  Builds stay isolated: scikit-fmm comes as an
+# sdist on some indexes and builds with meson-python, which the venv does not hold.
 LOCK := -c lock.txt
 
 $(BIN)/.installed: pyproject.toml setup.py lock.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet $(LOCK) pip setuptools wheel
-	$(BIN)/python -m pip install --quiet $(LOCK) --no-build-isolation -e '.[dev]'
+	$(BIN)/python -m pip install --quiet $(LOCK) -e '.[dev]'
 	touch $@
 
 # MAVProxy, the real ground station of the interoperability tests, headless:
