@@ -418,3 +418,42 @@ def test_random_events_and_decisions_never_raise_nor_leave_the_modes(
         assert all(isinstance(a, Action) for a in actions)
         if before.mode is M.ABORT and state.mode is not M.ABORT:
             assert item is E.OPERATOR_RESET and not ctx.fault_active and state.mode is M.IDLE
+
+
+# The dead-end watchdog (STALLED)
+
+
+def test_a_stalled_wait_for_a_surfaced_neighbour_goes_on_without_it() -> None:
+    waiting = MissionState(M.LOITER, resume=M.A, subject=2)
+    state, actions = step(waiting, E.STALLED, CTX)
+    assert state == MissionState(M.A) and Action(K.RESUME_PATH) in actions
+
+
+def test_a_stalled_assembly_sets_off_along_the_path() -> None:
+    state, actions = step(MissionState(M.LOITER), E.STALLED, CTX)
+    assert state == MissionState(M.A) and Action(K.RESUME_PATH) in actions
+
+
+def test_a_stall_never_lifts_an_operators_or_a_lost_links_hold() -> None:
+    for hold in (MissionState(M.LOITER, operator_hold=True), MissionState(M.LOITER, link_hold=True)):
+        assert step(hold, E.STALLED, CTX) == (hold, ())
+
+
+def test_a_stalled_pattern_changes_to_the_longitudinal_line() -> None:
+    for mode in (M.A, M.B):
+        state, actions = step(MissionState(mode), E.STALLED, CTX)
+        assert state.mode is M.C and state.pattern is P.LONGITUDINAL_LINE
+        assert Action(K.SET_PATTERN, P.LONGITUDINAL_LINE) in actions
+
+
+def test_a_line_that_still_cannot_get_on_restores_the_missions_pattern() -> None:
+    state, actions = step(MissionState(M.C, P.LONGITUDINAL_LINE), E.STALLED, CTX)
+    assert state.mode is M.A and Action(K.RESTORE_PATTERN) in actions
+
+
+def test_no_running_mode_is_a_dead_end_for_the_watchdog() -> None:
+    """From every unheld running state the watchdog leads somewhere else: nothing waits silently to the end."""
+    for state in (MissionState(M.LOITER), MissionState(M.LOITER, resume=M.A, subject=2)):
+        assert step(state, E.STALLED, CTX)[0] != state
+    for mode in (M.A, M.B, M.C):
+        assert step(MissionState(mode), E.STALLED, CTX)[0].mode is not mode

@@ -138,6 +138,14 @@ class MissionEvent(Enum):
     """No neighbour heard for the failsafe's second limit: end the mission at the surface (level)."""
     LINK_REGAINED = auto()
     """A neighbour is heard again after LINK_LOST: leave the hold it put this vehicle in."""
+    STALLED = auto()
+    """The formation's virtual point has not advanced for the loop's ``stall_max_s`` in LOITER, A, B or C (level).
+
+    The mission's dead-end watchdog: a wait whose release never came (the
+    surfaced vehicle's SURFACE DONE lost, an assembly that never forms, a
+    decision that never lands) or a pattern that cannot get on.  Not raised
+    in a hold the operator or a lost link put on: those have their own release.
+    """
 
 
 FLEET_EVENTS: frozenset[MissionEvent] = frozenset(
@@ -447,6 +455,15 @@ def _rows() -> tuple[Transition, ...]:
         T(M.LOITER, E.LINK_REGAINED, link_held_alone, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH)), Effect.CLEAR),
         T(M.LOITER, E.LINK_REGAINED, link_held, M.LOITER, (), Effect.LINK_RELEASE),
         T(M.LOITER, E.LINK_REGAINED, always, M.LOITER),
+        # The dead-end watchdog: a wait whose release never came goes on without it, a pattern that cannot
+        # get on changes to the narrowest (the longitudinal line passes where the others cannot), and one
+        # that still cannot goes back to the mission's and tries again.
+        T(M.LOITER, E.STALLED, waiting_for_surfacing, M.A, (_a(K.RESUME_PATH),), Effect.END_SURFACING),
+        T(M.LOITER, E.STALLED, assembling, M.A, (_a(K.RESUME_PATH),)),
+        T(M.LOITER, E.STALLED, always, M.LOITER),
+        T(M.A, E.STALLED, always, M.C, (_a(K.SET_PATTERN, P.LONGITUDINAL_LINE), _a(K.RESUME_PATH))),
+        T(M.B, E.STALLED, always, M.C, (_a(K.SET_PATTERN, P.LONGITUDINAL_LINE), _a(K.RESUME_PATH))),
+        T(M.C, E.STALLED, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         # B: characterise in a transversal line, then decide.
         T(M.B, E.PASSAGE_WIDE, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         T(M.B, E.PASSAGE_BLOCKED, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
@@ -605,6 +622,7 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.LINK_LOST,
             E.LINK_LOST_LONG,
             E.LINK_REGAINED,
+            E.STALLED,
         }
     ),
 }
