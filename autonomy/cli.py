@@ -763,11 +763,18 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         )
     }  # fmt: skip
     figures["modes"] = " ".join(m["mode"] for m in s["mode_trace"])
+    figures["relaxations"] = s["relaxations"]
+    figures["safe_stops"] = s["safe_stops"]
+    figures["aborts"] = s["aborts"]
     figures["mpc_step_ms"] = s["mpc_step_ms"]
     figures["acoustic"] = _without(s["acoustic"], "lost")
     _print_figures(f"{scenario.name}, seed {s['seed']}: {result.out_dir}", figures, {}, "")
     for line in _fault_lines(s["faults"]):
         print(f"  fault: {line}")
+    for stop in s["stops"]:
+        print(f"  stop: vehicle {stop['vehicle']} at {stop['t_s']:g} s: {stop['reason']}")
+    for stall in s["stalls"]:
+        print(f"  stall: vehicle {stall['vehicle']} at {stall['t_s']:g} s in {stall['mode']}: the mission went on")
     for failure in s["expect_failures"]:
         print(f"  expect: {failure}")
     return 0

@@ -96,7 +96,7 @@ VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("FS_BOARD_S", _F, 1.0, 0.1, 30.0, "board link silent this long: abort and surface", "s"),
     ParamSpec("FS_EKF_S", _F, 10.0, 1.0, 300.0, "estimator degraded this long: abort and surface", "s"),
     ParamSpec("FS_ACOUSTIC_S", _F, 120.0, 5.0, 3600.0, "no acoustic message from the fleet this long: recovery", "s"),
-    ParamSpec("FS_NO_CTRL_S", _F, 5.0, 0.5, 120.0, "no feasible control this long: abort and surface", "s"),
+    ParamSpec("FS_NO_CTRL_S", _F, 5.0, 0.5, 120.0, "no safe way on this long: a declared safe stop", "s"),
     ParamSpec(
         "FS_GCS_S", _F, 0.0, 0.0, 3600.0, "ground station silent this long while surfaced: recovery (0 off)", "s"
     ),

@@ -70,9 +70,13 @@ class NeighbourPrediction:
     formation layer dead-reckons them from acoustic reports.
     ``desired_offset_ne_m`` is where this vehicle should be relative to the
     neighbour in the current pattern (None: separation only).
+    ``reported_t_s`` is when the report the prediction grows from was true
+    (None: as of ``t0_s``): the older it is at a sample, the wider the tube
+    the controller keeps clear of round the predicted position.
     """
 
     vehicle_id: int
     t0_s: float
     positions_ne_m: NDArray[np.float64]
     desired_offset_ne_m: tuple[float, float] | None = None
+    reported_t_s: float | None = None

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from autonomy.bench.stats import percentile_or_none, rms_or_none
+from autonomy.control.types import Relaxation
 from autonomy.daemon.resume import resume_loop, take_snapshot
 from autonomy.daemon.state import MissionSnapshot, load_snapshot, save_snapshot
 from autonomy.estimation.process import BIAS, CE, CN, N_STATES, PSI, R, U, V, X, Y, propagate
@@ -46,7 +47,7 @@ from autonomy.records import CircleObstacle, Estimate
 from autonomy.scenario import CircleObstacleSection, DaemonCrashFault, Scenario
 from autonomy.sim_faults import FaultPlan
 from autonomy.vehicle import VehicleLoop, VehicleSetup, VehicleTick
-from autonomy.vehicle.failsafe import FailsafeAction
+from autonomy.vehicle.failsafe import FailsafeAction, FailsafeResponse
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.messages import FormationPattern
@@ -674,6 +675,48 @@ def _mode_trace(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
     return trace
 
 
+def _robustness(vehicles: list[_Vehicle]) -> dict[str, Any]:
+    """How hard the run was on the controller and the mission: relaxations, safe stops, aborts, declared stops.
+
+    ``relaxations``: spells of the controller giving way, by the furthest level (every vehicle's live loop);
+    ``safe_stops``: the spells that reached the safe stop; ``aborts``: vehicles that went to ABORT (a fault);
+    ``stops``: each declared stop (a safe stop held past its limit), with its reason; ``stalls``: each time
+    the dead-end watchdog moved the mission on (MissionEvent.STALLED), with the mode it found stuck.
+    """
+    spells: Counter[str] = Counter()
+    for v in vehicles:
+        if v.loop is not None:
+            spells.update({str(k): n for k, n in v.loop.relaxation_spells.items()})
+    safe_stops = spells.pop(str(Relaxation.SAFE_STOP), 0)
+    stops = [
+        {"vehicle": a.vehicle_id, "t_s": a.t_s, "reason": a.detail}
+        for v in vehicles
+        if v.loop is not None
+        for a in v.loop.failsafe_actions
+        if a.response is FailsafeResponse.SAFE_STOP
+    ]
+    aborts = sum(any(mode is MissionMode.ABORT for _, mode, _ in v.all_mode_changes()) for v in vehicles)
+    return {
+        "relaxations": {str(r): spells.get(str(r), 0) for r in RELAXATION_LEVELS},
+        "safe_stops": safe_stops,
+        "aborts": aborts,
+        "stops": sorted(stops, key=lambda s: (s["t_s"], s["vehicle"])),
+        "stalls": sorted(
+            (
+                {"vehicle": v.vid, "t_s": t, "mode": m.name}
+                for v in vehicles
+                if v.loop is not None
+                for t, m in v.loop.stalls
+            ),
+            key=lambda s: (s["t_s"], s["vehicle"]),
+        ),
+    }
+
+
+RELAXATION_LEVELS = (Relaxation.COHESION, Relaxation.SPEED, Relaxation.SAFETY_MARGIN)
+"""The levels a relaxation spell is counted at in the summary (the safe stop is counted on its own)."""
+
+
 def _reached(v: _Vehicle, goal: Sequence[float]) -> bool:
     """In RECOVERY, and its track on the path (A-C) came within the goal radius of the last waypoint.
 
@@ -777,6 +820,7 @@ def _summary(
             )
         ],
         "final_modes": {str(v.vid): None if v.loop is None else v.loop.mode.name for v in vehicles},
+        **_robustness(vehicles),
         "mpc_step_ms": {
             "p50": percentile_or_none(steps_ms, 50),
             "p99": percentile_or_none(steps_ms, 99),

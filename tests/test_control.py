@@ -359,15 +359,6 @@ def test_controller_never_chooses_an_infeasible_candidate_when_a_feasible_one_ex
     assert d.n_feasible == int(costs.feasible.sum()) < tables.n_candidates
 
 
-def test_infeasible_everywhere_is_reported_with_the_least_bad_command(tables: LookupTables) -> None:
-    wall = ControlContext((CircleObstacle((12.0, 3.0), 30.0, 4.0),))  # the vehicle is already inside the disc
-    for ctl in (AsMpc(tables), RasMpc(tables)):
-        d = ctl.step(_est(), LEG, wall)
-        assert d.status is ControlStatus.INFEASIBLE and d.n_feasible == 0
-        costs = evaluate_candidates(tables, _est(), LEG, MpcConfig(), (0.0, 0.0), wall)
-        assert costs.margin_m[d.chosen_index] == costs.margin_m.max()
-
-
 def test_non_finite_estimate_holds_the_previous_command(tables: LookupTables) -> None:
     ctl = RasMpc(tables)
     first = ctl.step(_est(), LEG)

@@ -144,10 +144,12 @@ def test_mission_limits_wait_for_the_mission_to_start() -> None:
     assert kinds(monitor, healthy(50.0, mission_start_s=None, position_ne_m=(5.0, 5.0))) == set()
 
 
-def test_infeasible_control_beyond_its_limit_aborts() -> None:
+def test_no_safe_way_on_beyond_its_limit_is_a_declared_safe_stop_never_an_abort() -> None:
     monitor = FailsafeMonitor(1, FailsafeLimits(infeasible_max_s=10.0))
     assert kinds(monitor, healthy(19.0, infeasible_since_s=10.0)) == set()
-    assert kinds(monitor, healthy(20.5, infeasible_since_s=10.0)) == {FailsafeKind.INFEASIBLE_CONTROL}
+    (action,) = monitor.update(healthy(20.5, infeasible_since_s=10.0))
+    assert (action.failsafe, action.response) == (FailsafeKind.INFEASIBLE_CONTROL, FailsafeResponse.SAFE_STOP)
+    assert "holding clear at" in action.detail
 
 
 def test_acoustic_silence_from_every_neighbour_holds_then_ends_the_mission() -> None:

@@ -31,6 +31,7 @@ from autonomy.control.types import (
     LegReference,
     LoiterReference,
     Reference,
+    Relaxation,
 )
 from autonomy.lookup.tables import LookupTables
 from bridge.errors import ConfigError
@@ -60,6 +61,7 @@ __all__ = [
     "PathFollower",
     "RasMpc",
     "Reference",
+    "Relaxation",
     "SpeedSchedule",
     "Timer",
     "evaluate_candidates",

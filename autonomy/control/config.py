@@ -46,6 +46,17 @@ class MpcConfig(Settings):
     rudder steps of a candidate (previous command to first, first to second)
     as a fraction of the rudder's range squared; replan_period_s re-plans
     that often besides the tube's trigger (None: every Delta, as the paper).
+
+    The constraints a candidate meets, and how a lookup gives way when none
+    meets them all (:class:`autonomy.control.types.Relaxation`, in this order):
+    cohesion_max_m bounds the formation error at the horizon's end (or, when
+    it is already beyond, its growth to cohesion_slack_m); lag_max_m bounds
+    how far behind the reference point it ends (or its growth to
+    lag_slack_m); d_s is stepped down through safety_scales to
+    safety_floor_m, never below.  separation_min_m round a neighbour's
+    predicted position, widened by separation_growth_mps per second of the
+    report's age (up to separation_growth_max_s of it), is never given up.  The safe stop prices each candidate
+    coasting on for safe_stop_tail_s after its horizon with the current.
     """
 
     relax_rho: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.01
@@ -54,7 +65,9 @@ class MpcConfig(Settings):
     tube_sigma: NonNegative = 3.0
     obstacle_margin_m: Positive = 10.0
     obstacle_weight: NonNegative = 500.0
-    separation_min_m: Positive = 3.0
+    separation_min_m: Positive = 4.0
+    separation_growth_mps: NonNegative = 0.03
+    separation_growth_max_s: NonNegative = 60.0
     separation_soft_m: Positive = 8.0
     separation_weight: NonNegative = 200.0
     cohesion_weight: NonNegative = 0.2
@@ -65,6 +78,17 @@ class MpcConfig(Settings):
     near_field_level: NonNegative = 0.3
     change_weight: NonNegative = 0.0
     replan_period_s: Positive | None = None
+    cohesion_max_m: Positive = 20.0
+    cohesion_slack_m: NonNegative = 2.0
+    lag_max_m: Positive = 20.0
+    lag_slack_m: NonNegative = 2.0
+    safety_scales: Annotated[tuple[Annotated[float, Field(gt=0.0, lt=1.0)], ...], Field(strict=False)] = (
+        0.75,
+        0.5,
+        0.25,
+    )  # a TOML array: a list that becomes the tuple
+    safety_floor_m: NonNegative = 1.5
+    safe_stop_tail_s: Positive = 30.0
 
     @model_validator(mode="after")
     def _separation_order(self) -> MpcConfig:

@@ -28,19 +28,25 @@ from bridge.angles import wrap_pi
 
 __all__ = [
     "LegSituation",
+    "coast_distance_m",
+    "coast_tail_ne_m",
     "cohesion_penalty",
     "command_change_penalty",
     "control_cost",
     "field_cost",
+    "formation_error_m",
     "leg_errors",
     "leg_situation",
     "leg_terminal_cost",
     "loiter_terminal_cost",
     "min_separation_m",
     "near_field_weight",
+    "neighbour_distances_m",
     "obstacle_clearance_m",
     "obstacle_penalty",
+    "required_separation_m",
     "running_state_cost",
+    "separation_margin_m",
     "separation_penalty",
 ]
 
@@ -234,13 +240,88 @@ def obstacle_penalty(clearance_m: FloatArray, safety_m: FloatArray, margin_m: fl
     return out
 
 
-def min_separation_m(path_ne_m: FloatArray, neighbours_ne_m: FloatArray) -> FloatArray:
-    """Smallest distance (K,) to any neighbour at the samples.
+def neighbour_distances_m(path_ne_m: FloatArray, neighbours_ne_m: FloatArray) -> FloatArray:
+    """Distance (N, S, K) of every candidate to every neighbour at each sample.
 
     path_ne_m: (S, 2, K) candidate samples; neighbours_ne_m: (N, S, 2) predicted at the same times.
     """
     diff = path_ne_m[None] - neighbours_ne_m[:, :, :, None]  # (N, S, 2, K)
-    out: FloatArray = np.sqrt((diff * diff).sum(axis=2)).min(axis=(0, 1))
+    out: FloatArray = np.sqrt((diff * diff).sum(axis=2))
+    return out
+
+
+def min_separation_m(path_ne_m: FloatArray, neighbours_ne_m: FloatArray) -> FloatArray:
+    """Smallest distance (K,) to any neighbour at the samples (shapes as :func:`neighbour_distances_m`)."""
+    out: FloatArray = neighbour_distances_m(path_ne_m, neighbours_ne_m).min(axis=(0, 1))
+    return out
+
+
+def required_separation_m(min_m: float, growth_mps: float, age_s: FloatArray) -> FloatArray:
+    """The hard separation (N, S) round each neighbour's predicted position: d_min + g max(age, 0).
+
+    age_s (N, S): how old, at each sample, the report the prediction grows
+    from is (s).  A dead-reckoned neighbour drifts from its prediction with
+    every second of silence (a turn it made, its speed corrections), so the
+    tube it is kept clear of widens at ``growth_mps`` (m of tube per s of age).
+    """
+    out: FloatArray = min_m + growth_mps * np.maximum(age_s, 0.0)
+    return out
+
+
+def separation_margin_m(distances_m: FloatArray, required_m: FloatArray) -> FloatArray:
+    """(K,) min over neighbours and samples of distance - required: >= 0 keeps every tube clear.
+
+    distances_m: (N, S, K) from :func:`neighbour_distances_m`; required_m: (N, S).
+    """
+    out: FloatArray = (distances_m - required_m[:, :, None]).min(axis=(0, 1))
+    return out
+
+
+def formation_error_m(
+    end_ne_m: FloatArray, neighbour_end_ne_m: FloatArray, desired_offset_ne_m: FloatArray
+) -> FloatArray:
+    """(K,) max_j |(p_k - p_j) - d_j|: the worst slot error against any neighbour at the horizon's end (m).
+
+    Shapes as :func:`cohesion_penalty`.
+    """
+    err = end_ne_m[None] - (neighbour_end_ne_m + desired_offset_ne_m)[:, :, None]  # (N, 2, K)
+    out: FloatArray = np.sqrt((err * err).sum(axis=1)).max(axis=0)
+    return out
+
+
+def coast_distance_m(speed_mps: FloatArray, t_s: FloatArray, drag_per_m: float) -> FloatArray:
+    """Distance (m) a hull coasts in ``t_s`` from ``speed_mps`` with the propeller stopped.
+
+    Surge with quadratic drag only, (m - X_udot) u' = X_uu u |u|, gives
+    u(t) = u0 / (1 + a u0 t) and x(t) = ln(1 + a u0 t) / a with
+    a = -X_uu / (m - X_udot) (1/m; ``drag_per_m``).  Broadcasts.
+    """
+    u = np.maximum(speed_mps, 0.0)
+    out: FloatArray = np.log1p(drag_per_m * u * t_s) / drag_per_m
+    return out
+
+
+def coast_tail_ne_m(
+    end_ne_m: FloatArray,
+    end_heading_rad: FloatArray,
+    end_speed_mps: FloatArray,
+    current_ne_mps: tuple[float, float],
+    tail_times_s: FloatArray,
+    drag_per_m: float,
+) -> FloatArray:
+    """(T, 2, K) where each candidate drifts after its horizon, propeller stopped: coast plus current.
+
+    end_ne_m: (2, K); end_heading_rad, end_speed_mps: (K,) water-relative
+    speed along the heading; tail_times_s: (T,) after the horizon's end.
+    The coast holds the end heading (the loop's coast rudder holds one) and
+    the water carries the vehicle meanwhile: a stop next to a rock with the
+    current setting onto it is not a safe one.
+    """
+    t = tail_times_s[:, None]  # (T, 1)
+    d = coast_distance_m(end_speed_mps[None, :], t, drag_per_m)  # (T, K)
+    out = np.empty((t.shape[0], 2, end_ne_m.shape[1]))
+    out[:, 0, :] = end_ne_m[0][None] + d * np.cos(end_heading_rad)[None] + current_ne_mps[0] * t
+    out[:, 1, :] = end_ne_m[1][None] + d * np.sin(end_heading_rad)[None] + current_ne_mps[1] * t
     return out
 
 

@@ -24,8 +24,11 @@ RAS-MPC (DESIGN 5.5) adds three things:
    (AS-MPC plans as if the water were still).
 
 A step never raises on the control path: a non-finite estimate holds the
-previous command (status BAD_INPUT); no feasible candidate gives the
-least-bad one (status INFEASIBLE), which the mission automaton acts on.
+previous command (status BAD_INPUT).  No candidate meeting every constraint
+gives way in a fixed order (:func:`relax`: cohesion, speed, then d_s down
+to its floor; the obstacles' floor and the separation tubes never), and
+only when even those leave nothing, the safe stop (:func:`safe_stop_index`,
+status SAFE_STOP), which the failsafe monitor declares once it persists.
 The step's compute time comes from an injected timer, so that a log made
 with a fake timer is reproducible bit for bit.
 """
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -45,18 +49,22 @@ from numpy.typing import NDArray
 from autonomy.control.config import DEFAULT_SETTINGS, MpcConfig
 from autonomy.control.cost import (
     LegSituation,
+    coast_tail_ne_m,
     cohesion_penalty,
     command_change_penalty,
     control_cost,
     field_cost,
+    formation_error_m,
     leg_errors,
     leg_situation,
     leg_terminal_cost,
     loiter_terminal_cost,
-    min_separation_m,
+    neighbour_distances_m,
     obstacle_clearance_m,
     obstacle_penalty,
+    required_separation_m,
     running_state_cost,
+    separation_margin_m,
     separation_penalty,
 )
 from autonomy.control.types import (
@@ -70,6 +78,7 @@ from autonomy.control.types import (
     LegReference,
     LoiterReference,
     Reference,
+    Relaxation,
     resolve_context,
 )
 from autonomy.lookup.frames import loiter_frame
@@ -80,7 +89,20 @@ from autonomy.records import CircleObstacle, Estimate
 from bridge.angles import wrap_pi
 from vehicle_model import straight_run_rpm, trim_thrust_n
 
-__all__ = ["AsMpc", "CandidateCosts", "Controller", "CostTerms", "RasMpc", "Timer", "evaluate_candidates"]
+__all__ = [
+    "AsMpc",
+    "CandidateCosts",
+    "Constraints",
+    "Controller",
+    "CostTerms",
+    "RasMpc",
+    "Relaxed",
+    "Timer",
+    "evaluate_candidates",
+    "relax",
+    "safe_stop_index",
+    "safe_stop_margin_m",
+]
 
 Timer = Callable[[], float]
 """Seconds from an arbitrary origin (``time.perf_counter`` on a vehicle, a fake in tests)."""
@@ -124,20 +146,107 @@ class CostTerms:
         return out
 
 
+RECOVERY_TOLERANCE_M = 0.25
+"""How much deeper than now a candidate may go into a tube or a floor it starts inside (m): its first sample
+is a Delta on, and a neighbour's prediction moves by more than this between reports."""
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """What each of K candidates keeps, for the lookup to give way on in order (:func:`relax`).
+
+    clearance_m (M, K) and safety_m (M,): each near obstacle's surface
+    distance along the path (start and samples) and its d_s (M = 0: none
+    near); separation_margin_m (K,): distance minus the hard separation tube,
+    the worst over neighbours and samples (inf: alone); cohesion_ok, lag_ok
+    (K,): the formation error and along-track lag bounds held (True where
+    they do not apply).
+
+    The hard constraints hold from where the vehicle is: when it is already
+    inside a tube or an obstacle's floor (a neighbour's new report put it
+    nearer than predicted; a rock's circle grew with new returns), a
+    candidate that gets no deeper than now (separation_now_m, the tube
+    margin at the start; clearance_now_m (M,), each obstacle's clearance at
+    the start), within RECOVERY_TOLERANCE_M, keeps them: the way out is
+    feasible, the way further in is not.  separation_hull_m (K,): distance
+    minus separation_min_m itself, no widening, what a safe stop is priced on.
+    """
+
+    clearance_m: NDArray[np.float64]
+    safety_m: NDArray[np.float64]
+    centers_ne_m: NDArray[np.float64]  # (M, 2)
+    radii_m: NDArray[np.float64]  # (M,)
+    separation_margin_m: NDArray[np.float64]
+    cohesion_ok: NDArray[np.bool_]
+    lag_ok: NDArray[np.bool_]
+    floor_m: float  # the hard floor d_s is never relaxed below (d_s itself where that is smaller)
+    safety_scales: tuple[float, ...]  # the fractions of d_s tried on the way down to the floor
+    separation_now_m: float = math.inf
+    clearance_now_m: NDArray[np.float64] | None = None  # None: the start is taken to be clear
+    separation_hull_m: NDArray[np.float64] | None = None  # None: the tube margin
+
+    def required_m(self, scale: float) -> NDArray[np.float64]:
+        """(M,) the clearance kept from each obstacle at ``scale`` of its d_s: min(d_s, max(floor, scale d_s))."""
+        out: NDArray[np.float64] = np.minimum(self.safety_m, np.maximum(self.floor_m, scale * self.safety_m))
+        return out
+
+    def keeps_obstacles(self, scale: float) -> NDArray[np.bool_]:
+        """(K,) clear of every obstacle by :meth:`required_m` at ``scale``."""
+        if self.safety_m.size == 0:
+            return np.ones(self.separation_margin_m.shape, dtype=bool)
+        out: NDArray[np.bool_] = np.all(self.clearance_m >= self.required_m(scale)[:, None], axis=0)
+        return out
+
+    def hard(self) -> NDArray[np.bool_]:
+        """(K,) what is never given up: every neighbour's tube and every obstacle's floor, or no deeper than now."""
+        sep_limit = min(0.0, self.separation_now_m - RECOVERY_TOLERANCE_M)
+        out: NDArray[np.bool_] = self.separation_margin_m >= sep_limit
+        if self.safety_m.size:
+            floor = self.required_m(0.0)
+            if self.clearance_now_m is not None:
+                floor = np.minimum(floor, self.clearance_now_m - RECOVERY_TOLERANCE_M)
+            out &= np.all(self.clearance_m >= floor[:, None], axis=0)
+        return out
+
+    @property
+    def hull_margin_m(self) -> NDArray[np.float64]:
+        """(K,) distance to the nearest neighbour's prediction minus separation_min_m (inf: alone)."""
+        return self.separation_margin_m if self.separation_hull_m is None else self.separation_hull_m
+
+    def applied_safety_m(self, scale: float) -> float:
+        """The d_s kept at ``scale``: the largest over the near obstacles (nan: none near)."""
+        return float(self.required_m(scale).max()) if self.safety_m.size else math.nan
+
+
 @dataclass(frozen=True)
 class CandidateCosts:
-    """J (K,), its terms, feasibility (K,), the worst safety margin (K,) and what the tables served."""
+    """J (K,), its terms, feasibility (K,), the worst safety margin (K,) and what the tables served.
+
+    ``feasible`` is the full constraint set (nothing relaxed); ``constraints``
+    what :func:`relax` gives way on when that is empty.
+    """
 
     J: NDArray[np.float64]
     terms: CostTerms
-    feasible: NDArray[np.bool_]
     margin_m: NDArray[np.float64]
+    constraints: Constraints
     cloud: BodyCloud
     start: Estimate
     current_ne_mps: tuple[float, float]
     sample_times_s: NDArray[np.float64]
     using_field: bool
     speed: SpeedBlend | None  # None on a loiter
+
+    @cached_property
+    def relaxed(self) -> Relaxed:
+        """What a lookup may choose from, giving way in the fixed order (:func:`relax`)."""
+        return relax(self.constraints, np.isfinite(self.J))
+
+    @property
+    def feasible(self) -> NDArray[np.bool_]:
+        """(K,) every constraint held (nothing given up); empty when the lookup had to give way."""
+        r = self.relaxed
+        return r.feasible if r.relaxation is Relaxation.NONE else np.zeros_like(r.feasible)
 
     @cached_property
     def path_ne_m(self) -> NDArray[np.float64]:
@@ -173,6 +282,15 @@ def _near_obstacles(
     )
 
 
+def _report_ages_s(context: ControlContext, sample_times_s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, S) how old each neighbour's report is at each sample (s); 0 where a prediction carries no report time."""
+    ages = np.empty((len(context.neighbours), sample_times_s.shape[0]))
+    for j, n in enumerate(context.neighbours):
+        reported = n.t0_s if n.reported_t_s is None else n.reported_t_s
+        ages[j] = n.t0_s - reported + sample_times_s
+    return ages
+
+
 def evaluate_candidates(
     tables: LookupTables,
     est: Estimate,
@@ -198,6 +316,8 @@ def evaluate_candidates(
     gamma_m = 1.0
     blend: SpeedBlend | None = None
     using_field = False
+    lag_end: NDArray[np.float64] | None = None  # (K,) m behind the reference point at the horizon's end
+    lag_now = 0.0
     if isinstance(reference, LegReference):
         # The mission layer gives a field only while the leg is blocked (autonomy.obstacles.detour).
         using_field = context.field is not None
@@ -218,7 +338,9 @@ def evaluate_candidates(
             heading = est.psi_rad + cloud.pose[-1, 2, :]
             field = field_cost(path[-1].T, heading, detour, config.field_weight, config.field_heading_weight)
         else:
-            running, terminal = _leg_terms(tables, est, reference, situation, blend, cloud, config, tw)
+            running, terminal, lag_end, lag_now = _leg_terms(
+                tables, est, reference, situation, blend, cloud, config, tw
+            )
             gamma_m = sv.discount_per_delta**tables.spec.horizon.segments
     else:
         running, terminal = _loiter_terms(tables, est, reference, cloud, current_ne_mps, tw)
@@ -235,9 +357,12 @@ def evaluate_candidates(
             config.change_weight,
         )
 
-    feasible = np.ones(K, dtype=bool)
     margin = np.full(K, np.inf)
     obstacle = separation = cohesion = zeros
+    everywhere = np.ones(K, dtype=bool)
+    clearance, safety, centers, radii = np.empty((0, K)), np.empty(0), np.empty((0, 2)), np.empty(0)
+    sep_margin, cohesion_ok = np.full(K, np.inf), everywhere
+    sep_hull, sep_now, clearance_now = sep_margin, math.inf, None
     reach = tables.max_reach_m + config.obstacle_margin_m
     near = _near_obstacles(context.obstacles, est, reach, current_ne_mps, tables.horizon_s)
     costs_path = _world_path(cloud, est, times, current_ne_mps) if near or context.neighbours else zeros[None, None]
@@ -248,27 +373,56 @@ def evaluate_candidates(
         clearance = obstacle_clearance_m(costs_path, centers, radii)  # (M, K)
         obstacle = obstacle_penalty(clearance, safety, config.obstacle_margin_m, config.obstacle_weight)
         margin = (clearance - safety[:, None]).min(axis=0)
-        feasible &= margin >= 0.0
+        clearance_now = np.hypot(centers[:, 0] - est.x_m, centers[:, 1] - est.y_m) - radii  # (M,) at the start
     if context.neighbours:
         nb = np.stack([n.positions_ne_m for n in context.neighbours])  # (N, S, 2)
-        sep = min_separation_m(costs_path[1:], nb)
+        distances = neighbour_distances_m(costs_path[1:], nb)
+        sep = distances.min(axis=(0, 1))
         separation = separation_penalty(
             sep, config.separation_min_m, config.separation_soft_m, config.separation_weight
         )
-        margin = np.minimum(margin, sep - config.separation_min_m)
-        feasible &= sep >= config.separation_min_m
+        required = required_separation_m(
+            config.separation_min_m,
+            config.separation_growth_mps,
+            np.minimum(_report_ages_s(context, times), config.separation_growth_max_s),
+        )
+        sep_margin = separation_margin_m(distances, required)
+        sep_hull = sep - config.separation_min_m
+        here = np.hypot(nb[:, 0, 0] - est.x_m, nb[:, 0, 1] - est.y_m)  # (N,) now to each first prediction
+        sep_now = float((here - required[:, 0]).min())
+        margin = np.minimum(margin, sep_margin)
         with_offset = [n for n in context.neighbours if n.desired_offset_ne_m is not None]
         if with_offset:
             nb_end = np.array([n.positions_ne_m[-1] for n in with_offset])
             offsets = np.array([n.desired_offset_ne_m for n in with_offset], dtype=np.float64)
             cohesion = cohesion_penalty(costs_path[-1], nb_end, offsets, config.cohesion_weight)
+            error = formation_error_m(costs_path[-1], nb_end, offsets)
+            nb_first = np.array([n.positions_ne_m[0] for n in with_offset])
+            now = float(formation_error_m(costs_path[0][:, :1], nb_first, offsets)[0])
+            cohesion_ok = error <= max(config.cohesion_max_m, now + config.cohesion_slack_m)
+    lag_ok = everywhere
+    if lag_end is not None:
+        lag_ok = lag_end <= max(config.lag_max_m, lag_now + config.lag_slack_m)
     terms = CostTerms(running, terminal, control, change, obstacle, separation, cohesion, field)
     J = terms.total()
     return CandidateCosts(
         J=J,
         terms=terms,
-        feasible=feasible & np.isfinite(J),
         margin_m=margin,
+        constraints=Constraints(
+            clearance,
+            safety,
+            centers,
+            radii,
+            sep_margin,
+            cohesion_ok,
+            lag_ok,
+            config.safety_floor_m,
+            config.safety_scales,
+            separation_now_m=sep_now,
+            clearance_now_m=clearance_now,
+            separation_hull_m=sep_hull,
+        ),
         cloud=cloud,
         start=est,
         current_ne_mps=current_ne_mps,
@@ -292,8 +446,11 @@ def _leg_terms(
     cloud: BodyCloud,
     config: MpcConfig,
     tw: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Running and (undiscounted) terminal cost of every candidate on a leg."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
+    """Running and (undiscounted) terminal cost of every candidate on a leg, its lag at the end and the lag now.
+
+    The lag is how far behind the reference point (m along the leg): -s.
+    """
     times = tables.sample_times_s
     ch, sh = math.cos(leg.heading_rad), math.sin(leg.heading_rad)
     dx, dy = est.x_m - leg.start_ne_m[0], est.y_m - leg.start_ne_m[1]
@@ -312,7 +469,7 @@ def _leg_terms(
         straight_run_rpm(blend.speed_mps, tables.coefficients),
         config.near_field_level,
     )
-    return running, terminal
+    return running, terminal, -z[-1, 1, :], -float(start[1])
 
 
 def _loiter_terms(
@@ -334,6 +491,84 @@ def _loiter_terms(
 
 
 @dataclass(frozen=True)
+class Relaxed:
+    """The candidates a lookup may choose from, and how far it gave way to have any.
+
+    ``safety_scale`` is the fraction of d_s kept (1: all of it; the floor
+    holds below any scale).  With SAFE_STOP nothing is left to choose from:
+    :func:`safe_stop_index` picks the candidate.
+    """
+
+    feasible: NDArray[np.bool_]
+    relaxation: Relaxation
+    safety_scale: float
+
+
+def relax(constraints: Constraints, usable: NDArray[np.bool_]) -> Relaxed:
+    """Give way in the fixed order until some candidate is left: cohesion, speed, then d_s down to the floor.
+
+    usable (K,): candidates with a finite cost.  Each level keeps given up
+    what the levels before it gave up.  The hard constraints (the separation
+    tubes, the obstacles' floor) hold at every level; when even they leave
+    nothing, the result is SAFE_STOP.
+    """
+    c = constraints
+    hard = usable & c.hard()
+    full = hard & c.keeps_obstacles(1.0)
+    for relaxation, mask in (
+        (Relaxation.NONE, full & c.cohesion_ok & c.lag_ok),
+        (Relaxation.COHESION, full & c.lag_ok),
+        (Relaxation.SPEED, full),
+    ):
+        if mask.any():
+            return Relaxed(mask, relaxation, 1.0)
+    for scale in (*sorted(c.safety_scales, reverse=True), 0.0):
+        mask = hard & c.keeps_obstacles(scale)
+        if mask.any():
+            return Relaxed(mask, Relaxation.SAFETY_MARGIN, scale)
+    return Relaxed(hard, Relaxation.SAFE_STOP, 0.0)
+
+
+SAFE_STOP_TAIL_SAMPLES = 8
+"""Points of the coast after the horizon that a safe stop is priced at (evenly over the tail)."""
+
+
+def safe_stop_margin_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
+    """(K,) each candidate's worst margin to what is never given up, over its path and its coast after it.
+
+    The margin is the least of: the distance to each neighbour's prediction
+    beyond separation_min_m over the horizon (not the widened tube: a safe
+    stop weighs the rock and the neighbour on the same footing, and a tube
+    widened by a stale report would drive it from a guess onto a rock), and
+    each obstacle's clearance minus its floor over the path and over the
+    coast and drift that follow the horizon with the propeller stopped
+    (:func:`autonomy.control.cost.coast_tail_ne_m`).  Larger is safer.
+    """
+    c = costs.constraints
+    worst = c.hull_margin_m.copy()
+    if c.safety_m.size == 0:
+        return worst
+    floor = c.required_m(0.0)[:, None]
+    worst = np.minimum(worst, (c.clearance_m - floor).min(axis=0))
+    cloud, est = costs.cloud, costs.start
+    end = costs.path_ne_m[-1]  # (2, K)
+    tail_times = np.linspace(tail_s / SAFE_STOP_TAIL_SAMPLES, tail_s, SAFE_STOP_TAIL_SAMPLES)
+    tail = coast_tail_ne_m(
+        end, est.psi_rad + cloud.pose[-1, 2, :], cloud.velocity[0], costs.current_ne_mps, tail_times, drag_per_m
+    )
+    drift = obstacle_clearance_m(np.concatenate([end[None], tail]), c.centers_ne_m, c.radii_m)  # (M, K)
+    out: NDArray[np.float64] = np.minimum(worst, (drift - floor).min(axis=0))
+    return out
+
+
+def safe_stop_index(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> int:
+    """The safe stop: the candidate with the largest worst margin (path, coast and drift); ties to the lower J."""
+    margin = safe_stop_margin_m(costs, drag_per_m, tail_s)
+    J = np.where(np.isfinite(costs.J), costs.J, np.inf)
+    return int(np.lexsort((J, -margin))[0])
+
+
+@dataclass(frozen=True)
 class _Plan:
     t0_s: float
     index: int
@@ -348,6 +583,8 @@ class _Plan:
     using_field: bool
     speed_mps: float
     speed_clamped: bool
+    relaxation: Relaxation
+    safety_m: float
 
 
 class AsMpc:
@@ -364,6 +601,10 @@ class AsMpc:
         self._plan_times = np.concatenate([[0.0], tables.sample_times_s])
         self.speed_clamps = 0
         """Lookups whose reference speed was outside the tables' and was clamped."""
+        self.relaxations: Counter[Relaxation] = Counter()
+        """Lookups that gave way, by how far (SAFE_STOP: the safe stops)."""
+        k = tables.coefficients
+        self._drag_per_m = -k.X_uu / k.m_surge_kg
 
     def reset(self) -> None:
         self._plan = None
@@ -371,8 +612,8 @@ class AsMpc:
     def _current(self, est: Estimate) -> tuple[float, float]:
         return (0.0, 0.0)
 
-    def _choose(self, costs: CandidateCosts) -> int:
-        J = np.where(costs.feasible, costs.J, np.inf)
+    def _choose(self, costs: CandidateCosts, allowed: NDArray[np.bool_]) -> int:
+        J = np.where(allowed, costs.J, np.inf)
         return int(np.argmin(J))
 
     def _tube(self, est: Estimate) -> tuple[bool, float, float]:
@@ -422,22 +663,27 @@ class AsMpc:
             using_field=plan.using_field,
             speed_mps=plan.speed_mps,
             speed_clamped=plan.speed_clamped,
+            relaxation=plan.relaxation,
+            safety_m=plan.safety_m,
         )
 
     def _lookup(self, est: Estimate, reference: Reference, context: ControlContext) -> _Plan:
         previous = self._plan.rudder_rad if self._plan is not None else None
         current = self._current(est)
         costs = evaluate_candidates(self.tables, est, reference, self.config, current, context, previous)
-        n_feasible = int(costs.feasible.sum())
+        relaxed = costs.relaxed
+        n_feasible = int(relaxed.feasible.sum())
         if n_feasible:
-            k = self._choose(costs)
+            k = self._choose(costs, relaxed.feasible)
             status = ControlStatus.OK
-            cost_min = float(costs.J[costs.feasible].min())
-        else:  # least-bad: the largest (least negative) safety margin, then the lowest cost
-            order = np.lexsort((costs.J, -costs.margin_m))
-            k = int(order[0])
-            status = ControlStatus.INFEASIBLE
-            cost_min = math.nan
+            cost_min = float(costs.J[relaxed.feasible].min())
+            safety = costs.constraints.applied_safety_m(relaxed.safety_scale)
+        else:
+            k = safe_stop_index(costs, self._drag_per_m, self.config.safe_stop_tail_s)
+            status = ControlStatus.SAFE_STOP
+            cost_min = safety = math.nan
+        if relaxed.relaxation is not Relaxation.NONE:
+            self.relaxations[relaxed.relaxation] += 1
         rpm, rudder = costs.cloud.first_command[k]
         times = self._plan_times
         chosen = place_cloud(costs.cloud.pose[:, :, k : k + 1], est.x_m, est.y_m, est.psi_rad, times[1:], current)
@@ -457,6 +703,8 @@ class AsMpc:
             using_field=costs.using_field,
             speed_mps=costs.speed.speed_mps if costs.speed is not None else math.nan,
             speed_clamped=clamped,
+            relaxation=relaxed.relaxation,
+            safety_m=safety,
         )
 
 
@@ -469,8 +717,8 @@ class RasMpc(AsMpc):
     def _current(self, est: Estimate) -> tuple[float, float]:
         return est.current_ne_mps
 
-    def _choose(self, costs: CandidateCosts) -> int:
-        J = np.where(costs.feasible, costs.J, np.inf)
+    def _choose(self, costs: CandidateCosts, allowed: NDArray[np.bool_]) -> int:
+        J = np.where(allowed, costs.J, np.inf)
         j_star = float(J.min())
         plan = self._plan
         if plan is None:

@@ -31,6 +31,7 @@ __all__ = [
     "LegReference",
     "LoiterReference",
     "Reference",
+    "Relaxation",
 ]
 
 
@@ -115,9 +116,28 @@ def resolve_context(source: ContextSource) -> ControlContext:
 
 
 class ControlStatus(StrEnum):
-    OK = "ok"
-    INFEASIBLE = "infeasible"  # no candidate keeps d_s from every obstacle: least-bad command applied
+    OK = "ok"  # a candidate met every constraint, or those left after a relaxation (ControlDecision.relaxation)
+    SAFE_STOP = "safe_stop"  # none keeps even the hard floor: the candidate that stops clearest, drift included
+    INFEASIBLE = "infeasible"  # (the baselines) no plan keeps d_s from every obstacle: least-bad command applied
     BAD_INPUT = "bad_input"  # non-finite estimate: previous command held
+
+
+class Relaxation(StrEnum):
+    """How far a lookup gave way before some candidate met what was left, in this fixed order.
+
+    Each level gives up the one before it too: NONE (every constraint),
+    COHESION (the formation error bound), SPEED (the along-track lag bound:
+    the reference speed), SAFETY_MARGIN (d_s, stepped down to the hard floor),
+    SAFE_STOP (not even the floor: the safe stop).  Never given up: the
+    obstacle surfaces (the floor) and the neighbours' hulls (the separation
+    tube).
+    """
+
+    NONE = "none"
+    COHESION = "cohesion"
+    SPEED = "speed"
+    SAFETY_MARGIN = "safety_margin"
+    SAFE_STOP = "safe_stop"
 
 
 class DecisionReason(StrEnum):
@@ -155,3 +175,5 @@ class ControlDecision:
     using_field: bool = False
     speed_mps: float = math.nan
     speed_clamped: bool = False
+    relaxation: Relaxation = Relaxation.NONE
+    safety_m: float = math.nan  # the d_s the choice kept (the largest over the near obstacles); nan: none near

@@ -146,7 +146,8 @@ class FailsafeConfig(FileSection):
     mission_max_s: Seconds = 4 * 3600.0
     """A mission running this long is ended (RECOVERY): half a REMUS 100's 8-10 h endurance."""
     infeasible_max_s: Seconds = 10.0
-    """The controller INFEASIBLE (no candidate keeps d_s from every obstacle) this long without a break: ABORT."""
+    """The controller in its safe stop (nothing keeps even the hard floor) this long without a break: a declared
+    stop, recorded and reported; the safe stop keeps holding the vehicle clear (never ABORT: no fault)."""
     geofence_lat_lon_deg: list[LatLonDeg] | None = None
     """A simple polygon of [latitude, longitude] degrees (WGS-84), >= 3 vertices, the closing edge implicit
     (a last vertex equal to the first is dropped); leaving it: ABORT.  None: no fence (the mission's own

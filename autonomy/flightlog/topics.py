@@ -191,6 +191,8 @@ def decision_payload(d: ControlDecision) -> dict[str, Any]:
         "using_field": d.using_field,
         "speed_mps": d.speed_mps,
         "speed_clamped": d.speed_clamped,
+        "relaxation": str(d.relaxation),
+        "safety_m": d.safety_m,
     }
 
 

@@ -136,5 +136,5 @@ def predict_neighbours(
             assert path is not None and formation is not None and sigma_end_m is not None
             offset = desired_offset_ne_m(path, formation, own_id, r.vehicle_id, sigma_end_m, t_end, frame)
         positions = dead_reckon_ne_m(r, t0_s + tau, current_ne_mps)
-        out.append(NeighbourPrediction(r.vehicle_id, t0_s, positions, offset))
+        out.append(NeighbourPrediction(r.vehicle_id, t0_s, positions, offset, reported_t_s=r.t_s))
     return tuple(out)

@@ -16,8 +16,12 @@ state the rule directly:
   ``estimator_degraded_max_s`` -> surface for a GPS fix, then dive and rejoin;
 - outside the geofence polygon, or the mission longer than ``mission_max_s``
   -> abort;
-- no feasible control (the controller's INFEASIBLE) for ``infeasible_max_s``
-  on end -> abort;
+- no safe way on (the controller's SAFE_STOP, or a baseline's INFEASIBLE) for
+  ``infeasible_max_s`` on end -> a declared safe stop: recorded and reported,
+  the controller keeps holding the vehicle clear and goes on once a way opens.
+  Never an abort: a hard geometry is no fault, and a stopped propeller next
+  to the rock that made the problem hard lets the current carry the hull
+  onto it;
 - every neighbour silent: the formation flies on dead-reckoned neighbours,
   after ``acoustic_silent_loiter_s`` holds where it is (LOITER, until one is
   heard again), after ``acoustic_silent_surface_s`` ends the mission at the
@@ -76,6 +80,8 @@ class FailsafeResponse(StrEnum):
     """End the mission at the surface and wait for pick-up (RECOVERY)."""
     RECORD = "record"
     """Logged and reported; the mission goes on."""
+    SAFE_STOP = "safe_stop"
+    """A declared stop: the controller's safe stop holds the vehicle clear (drift included) until a way opens."""
 
 
 @dataclass(frozen=True)
@@ -249,8 +255,13 @@ class FailsafeMonitor:
                 )
         infeasible = persisted_s(t, obs.infeasible_since_s)
         if infeasible > lim.infeasible_max_s:
+            n, e = obs.position_ne_m
             found.append(
-                (FailsafeKind.INFEASIBLE_CONTROL, FailsafeResponse.ABORT, f"no feasible control for {infeasible:.0f} s")
+                (
+                    FailsafeKind.INFEASIBLE_CONTROL,
+                    FailsafeResponse.SAFE_STOP,
+                    f"no safe way on for {infeasible:.0f} s: holding clear at ({n:.0f}, {e:.0f}) m",
+                )
             )
         out = []
         holding = {kind for kind, _, _ in found}

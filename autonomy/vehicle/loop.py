@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -42,7 +43,7 @@ from autonomy.control import ControlContext, Controller, make_controller
 from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.control.path import Path, corner_radius_m
-from autonomy.control.types import ControlDecision, ControlStatus, LegReference
+from autonomy.control.types import ControlDecision, ControlStatus, LegReference, Relaxation
 from autonomy.estimation.ekf import Health, NavigationEkf
 from autonomy.flightlog.topics import LogLevel, VehicleLog
 from autonomy.formation import (
@@ -145,6 +146,8 @@ _FLEET_ACTIONS = frozenset(
     {ActionKind.SET_PATTERN, ActionKind.RESTORE_PATTERN, ActionKind.LOITER_HERE, ActionKind.RESUME_PATH}
 )
 """What the whole formation must do at once: a coordinator holds these back until the fleet hears its decision."""
+_NO_WAY_ON = frozenset({ControlStatus.SAFE_STOP, ControlStatus.INFEASIBLE})
+"""A lookup's safe stop, a baseline's least-bad command: no way on that keeps what is never given up."""
 _LEVEL_FAILSAFES = (
     (FailsafeKind.ESTIMATOR_DEGRADED, MissionEvent.FIX_NEEDED),
     (FailsafeKind.ACOUSTIC_SILENT, MissionEvent.LINK_LOST),
@@ -217,6 +220,11 @@ class VehicleSetup:
     failsafe: FailsafeLimits = field(default_factory=FailsafeLimits)
     range_finder_m: float = 60.0
     """At the surface: time to take a fix and send the data before diving."""
+    stall_max_s: float = 300.0
+    """The dead-end watchdog (MissionEvent.STALLED): the virtual point advanced less than
+    ``stall_progress_m`` for this long in LOITER, A, B or C with no operator's or lost link's hold on.
+    Five minutes: a surfacing (down, fix, data, up) takes about two, an assembly one."""
+    stall_progress_m: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -296,6 +304,12 @@ class VehicleLoop:
         self._acoustic_last_s: float | None = None
         self._degraded_since: float | None = None
         self._infeasible_since: float | None = None
+        self._relaxation = Relaxation.NONE
+        self._stall_mark: tuple[float, float, MissionMode] | None = None  # (since, sigma, mode)
+        self.stalls: list[tuple[float, MissionMode]] = []
+        """Each time the dead-end watchdog fired: when, and in which mode."""
+        self.relaxation_spells: Counter[Relaxation] = Counter()
+        """Spells of the controller giving way, by the furthest it went (SAFE_STOP: the safe stops)."""
         self._mission_start_s: float | None = None
         self._aborting = False
         self._faulted: set[int] = set()
@@ -339,11 +353,12 @@ class VehicleLoop:
         self._act_held(t_s)
         slot, decision = self._steer(t_s, est)
         # No decision (stopped, at the surface, coasting to a still slot): no control was asked for, so none
-        # was infeasible. A timer left running over it tripped the abort on a vehicle already surfaced.
-        infeasible = decision is not None and decision.status is ControlStatus.INFEASIBLE
+        # was infeasible. A timer left running over it tripped the failsafe on a vehicle already surfaced.
+        infeasible = decision is not None and decision.status in _NO_WAY_ON
         self._infeasible_since = (
             (t_s if self._infeasible_since is None else self._infeasible_since) if infeasible else None
         )
+        self._note_relaxation(t_s, decision)
         self._tell_fleet(t_s, est)
         frame = self.modem.tick(t_s)
         if frame is not None:
@@ -367,6 +382,29 @@ class VehicleLoop:
             decision,
             self._command,
         )
+
+    def _note_relaxation(self, t_s: float, decision: ControlDecision | None) -> None:
+        """Count and log each spell of the controller giving way, by the furthest level it reached.
+
+        A spell starts at the first lookup that gave way and ends at the first that did not (or when no
+        control is asked for); within it only a step further down the ladder is a new entry.
+        """
+        level = Relaxation.NONE if decision is None else decision.relaxation
+        if level is self._relaxation:
+            return
+        order = list(Relaxation)
+        deeper = order.index(level) > order.index(self._relaxation)
+        if level is not Relaxation.NONE and deeper:
+            self.relaxation_spells[level] += 1
+            if self.log is not None:
+                kept = "" if decision is None or math.isnan(decision.safety_m) else f", d_s {decision.safety_m:.1f} m"
+                severity = LogLevel.ERROR if level is Relaxation.SAFE_STOP else LogLevel.WARNING
+                self.log.log_event(t_s, severity, f"controller gave way: {level.value}{kept}")
+        elif level is Relaxation.NONE and self.log is not None:
+            self.log.log_event(
+                t_s, LogLevel.INFO, f"controller back to every constraint (from {self._relaxation.value})"
+            )
+        self._relaxation = level if (deeper or level is Relaxation.NONE) else self._relaxation
 
     # ------------------------------------------------------------ 1: frames
 
@@ -467,6 +505,32 @@ class VehicleLoop:
         at = dead_reckon_ne_m(neighbour, max(t_s, neighbour.t_s))[0]
         self.ekf.update_range(t_s, (float(at[0]), float(at[1])), travel_time_s * self.setup.sound_speed_mps, std)
 
+    def _stalled(self, t_s: float, mode: MissionMode) -> bool:
+        """The dead-end watchdog: no progress of the virtual point for ``stall_max_s`` in one mode, unheld.
+
+        The mark moves on with every ``stall_progress_m`` of progress and every change of mode, so the
+        automaton's answer to a stall (going on, another pattern) starts a fresh wait of its own.
+        """
+        sigma = self.progress.sigma_m
+        state = self.mission.automaton
+        held = state.operator_hold or state.link_hold
+        mark = self._stall_mark
+        if mark is None or mark[2] is not mode or sigma >= mark[1] + self.setup.stall_progress_m or held:
+            self._stall_mark = (t_s, sigma, mode)
+            return False
+        if mode not in _SUBMERGED_MODES or t_s - mark[0] < self.setup.stall_max_s:
+            return False
+        self.stalls.append((t_s, mode))
+        if self.log is not None:
+            self.log.log_event(
+                t_s,
+                LogLevel.WARNING,
+                f"no progress for {t_s - mark[0]:.0f} s in {mode.name} (virtual point at {sigma:.0f} m):"
+                " the mission goes on another way",
+            )
+        self._stall_mark = (t_s, sigma, mode)
+        return True
+
     def _context(self) -> MissionContext:
         live = self._live_ids(self._t)
         return MissionContext(
@@ -490,6 +554,8 @@ class VehicleLoop:
             events.append(MissionEvent.SURFACE_DUE)
         if mode is MissionMode.C and not self.formation.in_transition(t_s) and self._formed(t_s, est):
             events.append(MissionEvent.FORMATION_RESTORED)
+        if self._stalled(t_s, mode):
+            events.append(MissionEvent.STALLED)
         sigma = self.progress.sigma_m
         now = self._extents[self.formation.pattern]
         mission = self._extents[self.setup.pattern]

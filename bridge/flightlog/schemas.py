@@ -215,6 +215,8 @@ CONTROL_DECISION = _ours(
     using_field=_BOOLEAN,
     speed_mps=_NULLABLE_NUMBER,
     speed_clamped=_BOOLEAN,
+    relaxation=_STRING,  # how far the lookup gave way: none, cohesion, speed, safety_margin, safe_stop
+    safety_m=_NULLABLE_NUMBER,  # the d_s the choice kept (null: no obstacle near)
 )
 ACTUATOR_COMMAND = _ours("ActuatorCommand", "What the autonomy asked of the actuators", rpm=_NUMBER, rudder_rad=_NUMBER)
 ACTUATOR_FRAME = _ours(
