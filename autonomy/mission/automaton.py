@@ -172,7 +172,13 @@ acted on at once by the vehicle concerned.
 """
 
 ANTICIPATED_EVENTS: frozenset[MissionEvent] = frozenset(
-    {MissionEvent.PASSAGE_WIDE, MissionEvent.PASSAGE_THIN, MissionEvent.PASSAGE_BLOCKED}
+    {
+        MissionEvent.PASSAGE_WIDE,
+        MissionEvent.PASSAGE_THIN,
+        MissionEvent.PASSAGE_BLOCKED,
+        MissionEvent.SURFACE_DUE,
+        MissionEvent.REJOINED,
+    }
 )
 """Fleet events every vehicle raises from the same data at the same time, and acts on without waiting.
 
@@ -183,6 +189,13 @@ its own decision at once, and the coordinator's, when it arrives up to a
 TDMA cycle later, confirms it (or overrides it, should the maps have
 differed).  Waiting for it cost the re-forming before a thin passage
 17 s, 25 m, of the 60 m the range finder sees ahead.
+
+A scheduled surfacing: every vehicle holds the same schedule and the same
+clock, so each stops for it (or goes up) on time.  Waiting for the
+coordinator's MODE frame under 30 % loss left a vehicle flying on in A for
+half a minute into a fleet that had stopped in LOITER, and into one of it.
+A rejoin likewise: each vehicle that hears the surfaced one's SURFACE DONE
+goes on at once, and one that missed it follows the coordinator's MODE.
 """
 
 
