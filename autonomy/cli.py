@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
@@ -106,14 +107,37 @@ def _whole(low: int, high: int) -> Callable[[str], int]:
     return parse
 
 
-def _output_file(text: str) -> str:
-    """A file the figures can be written to: checked before a run of minutes, not after it."""
-    path = Path(text)
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text} is a directory; expected a file to write the figures to")
-    if not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"{path.parent} is not a directory; expected FILE in an existing directory")
-    return text
+def _writable_file(what: str) -> Callable[[str], str]:
+    """A file ``what`` can be written to: checked before a run of minutes, not after it.
+
+    Every refusal is one line naming the path; an OS error while looking
+    (a name too long, a loop of links) is a refusal too, never a traceback.
+    """
+
+    def parse(text: str) -> str:
+        expected = f"expected a file to write {what} to"
+        if not text:
+            raise argparse.ArgumentTypeError(f"{expected}, got an empty name")
+        if "\0" in text:
+            raise argparse.ArgumentTypeError(f"{expected}, got a name with a NUL character: {text!r}")
+        path = Path(text)
+        try:
+            if path.is_dir():
+                raise argparse.ArgumentTypeError(f"{text} is a directory; {expected}")
+            if not path.parent.is_dir():
+                raise argparse.ArgumentTypeError(
+                    f"{path.parent} is not a directory; expected FILE in an existing directory"
+                )
+        except OSError as exc:
+            raise argparse.ArgumentTypeError(f"{text}: {exc.strerror}; {expected}") from None
+        if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+            raise argparse.ArgumentTypeError(f"{text}: permission denied; {expected}")
+        return text
+
+    return parse
+
+
+_output_file = _writable_file("the figures")
 
 
 # --- checks against the vehicle file, once it is loaded ---

@@ -210,6 +210,19 @@ def test_a_json_file_that_is_a_directory_is_refused(tmp_path: Path, capsys: pyte
     assert "is a directory" in argparse_refusal(["bench", "ekf", "--json", str(tmp_path)], capsys)
 
 
+@pytest.mark.parametrize(
+    ("name", "wording"),
+    [("", "got an empty name"), ("x" * 300, "File name too long"), ("a\0b", "NUL character")],
+    ids=["empty", "too-long", "nul"],
+)
+def test_a_json_file_name_that_cannot_be_looked_at_is_refused_in_one_line(
+    name: str, wording: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = argparse_refusal(["bench", "model", "--json", name], capsys)
+    last = err.splitlines()[-1]
+    assert last.startswith("rasauv bench model: error: argument --json:") and wording in last
+
+
 def test_verify_against_a_spec_that_does_not_exist_names_the_file(
     built_table: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
