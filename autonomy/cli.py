@@ -40,6 +40,7 @@ MAX_REPEATS = 1000
 MAX_TRIALS = 10_000
 MAX_JOBS = 64
 MAX_SEEDS = 100
+MAX_SCENARIO_SEED = 2**32 - 1
 
 
 class CommandLineError(RasauvError, ValueError):
@@ -138,6 +139,7 @@ def _writable_file(what: str) -> Callable[[str], str]:
 
 
 _output_file = _writable_file("the figures")
+_scenario_out_file = _writable_file("the scenario")
 
 
 # --- checks against the vehicle file, once it is loaded ---
@@ -832,6 +834,42 @@ def _add_sim_parser(sub: _Subparsers) -> None:
     sim.set_defaults(func=_cmd_sim)
 
 
+def _cmd_scenario_generate(args: argparse.Namespace) -> int:
+    from autonomy.scenario_gen import Kind, generate_scenario, scenario_toml
+
+    g = generate_scenario(args.seed, None if args.kind == "any" else Kind(args.kind), short=args.short)
+    text = scenario_toml(g)
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        Path(args.out).write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise CommandLineError(f"--out {args.out}: cannot write the scenario: {exc.strerror or exc}") from None
+    print(f"wrote {args.out}: {g.name} ({g.kind.value}: {g.feature})", file=sys.stderr)
+    return 0
+
+
+def _add_scenario_parsers(sub: _Subparsers) -> None:
+    from autonomy.scenario_gen import KINDS
+
+    sc = sub.add_parser("scenario", help="scenario files: generate one from a seed (docs/generated-scenarios.md)")
+    ssub = sc.add_subparsers(dest="scenario_action", required=True, metavar="ACTION")
+    gen = ssub.add_parser("generate", help="a flyable schema-1 scenario drawn from a seed: same seed, same bytes")
+    gen.add_argument(
+        "--seed", type=_whole(0, MAX_SCENARIO_SEED), required=True, help=f"the draw, 0 to {MAX_SCENARIO_SEED}"
+    )
+    gen.add_argument(
+        "--kind",
+        choices=["any", *(k.value for k in KINDS)],
+        default="any",
+        help="what the mission is about (default any: drawn)",
+    )
+    gen.add_argument("--short", action="store_true", help="a short mission (one feature, three vehicles), for CI")
+    gen.add_argument("--out", type=_scenario_out_file, help="file to write (default: standard output)")
+    gen.set_defaults(func=_cmd_scenario_generate)
+
+
 def _cmd_emulate(args: argparse.Namespace) -> int:
     from autonomy.emulate import serve
 
@@ -1080,6 +1118,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_fleet_parsers(sub)
     _add_log_parsers(sub)
     _add_sim_parser(sub)
+    _add_scenario_parsers(sub)
     return p
 
 
