@@ -40,6 +40,7 @@ MAX_REPEATS = 1000
 MAX_TRIALS = 10_000
 MAX_JOBS = 64
 MAX_SEEDS = 100
+MAX_SCENARIOS = 1000
 MAX_SCENARIO_SEED = 2**32 - 1
 
 
@@ -428,6 +429,53 @@ def _cmd_bench_ekf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _keep_dir(text: str | None) -> Path | None:
+    """``--keep DIR``: made now (with its parents), so that a bad one is refused before the first run."""
+    if text is None:
+        return None
+    expected = "expected a directory to keep the runs in"
+    if not text or "\0" in text:
+        raise CommandLineError(f"--keep {text!r}: {expected}, got {'an empty name' if not text else 'a NUL character'}")
+    keep = Path(text)
+    try:
+        if keep.exists() and not keep.is_dir():
+            raise CommandLineError(f"--keep {keep}: not a directory; {expected}")
+        keep.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CommandLineError(f"--keep {keep}: cannot make it: {exc.strerror}; {expected}") from None
+    if not os.access(keep, os.W_OK):
+        raise CommandLineError(f"--keep {keep}: permission denied; {expected}")
+    return keep
+
+
+def _cmd_bench_robustness(args: argparse.Namespace) -> int:
+    from autonomy.bench.robustness import RunRecord, format_robustness, run_robustness_bench
+    from autonomy.scenario_gen import Kind
+
+    def progress(r: RunRecord) -> None:
+        print(f"  seed {r.seed} {r.scenario}: {'pass' if r.passed else 'FAIL'}", file=sys.stderr, flush=True)
+
+    last = args.seed0 + args.scenarios - 1
+    if last > MAX_SCENARIO_SEED:
+        raise CommandLineError(
+            f"--seed0 {args.seed0} --scenarios {args.scenarios}: the last seed would be {last}; expected seeds up to "
+            f"{MAX_SCENARIO_SEED} (a smaller --seed0 or fewer --scenarios)"
+        )
+    keep = _keep_dir(args.keep)
+    data = run_robustness_bench(
+        scenarios=args.scenarios,
+        seed0=args.seed0,
+        short=args.short,
+        kind=None if args.kind == "any" else Kind(args.kind),
+        jobs=args.jobs,
+        keep_dir=keep,
+        progress=progress,
+    )
+    _write_json(args.json_file, data)
+    print(format_robustness(data))
+    return 0
+
+
 # --- the parser ---
 
 if TYPE_CHECKING:  # the type add_subparsers returns: private, and generic only in the stubs
@@ -497,6 +545,7 @@ def _add_bench_parsers(sub: _Subparsers) -> None:
     from autonomy.bench.ekf import QUICK_TRIALS, TRIALS
     from autonomy.bench.model import DEFAULT, DT_S, QUICK
     from autonomy.control import CONTROLLERS
+    from autonomy.scenario_gen import KINDS as GENERATED_KINDS
 
     bench = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="BENCH")
@@ -566,6 +615,29 @@ def _add_bench_parsers(sub: _Subparsers) -> None:
     _add_jobs(be)
     _add_json_file(be)
     be.set_defaults(func=_cmd_bench_ekf)
+    br = bsub.add_parser(
+        "robustness", help="generated scenarios flown end to end: contacts, separations, goals, stops (never fails)"
+    )
+    br.add_argument(
+        "--scenarios", type=_whole(1, MAX_SCENARIOS), default=20, help=f"how many, 1 to {MAX_SCENARIOS} (default 20)"
+    )
+    br.add_argument(
+        "--seed0",
+        type=_whole(0, MAX_SCENARIO_SEED),
+        default=1,
+        help=f"the first seed; the others follow it, up to {MAX_SCENARIO_SEED} (default 1)",
+    )
+    br.add_argument("--short", action="store_true", help="short missions (one feature, three vehicles): seconds each")
+    br.add_argument(
+        "--kind",
+        choices=["any", *(k.value for k in GENERATED_KINDS)],
+        default="any",
+        help="one kind only (default any)",
+    )
+    br.add_argument("--keep", metavar="DIR", help="keep each run (scenario.toml, summary, logs) in DIR/<name>/")
+    _add_jobs(br)
+    _add_json_file(br)
+    br.set_defaults(func=_cmd_bench_robustness)
     bw = bsub.add_parser(
         "wires", help="MAVLink and CAN codec cost, the vehicle's traffic as a share of a core, command round trip"
     )
