@@ -250,6 +250,11 @@ def _side(cross_m: float) -> str:
     return f"{abs(cross_m):.0f} m to {'port' if cross_m < 0.0 else 'starboard'} of the path"
 
 
+def _degrees(angle_rad: float) -> str:
+    """A signed angle for people, whole degrees: '+56', '-7', '+0' (never '-0')."""
+    return f"{round(math.degrees(angle_rad)):+d}"
+
+
 def _toward_zero(x: float, digits: int) -> float:
     """``x`` cut to ``digits`` decimals toward zero: the double nearest that decimal (n / 10**d, not n * 0.001)."""
     scale = 10.0**digits
@@ -294,7 +299,7 @@ def _legs(rng: np.random.Generator, short: bool, fleet: Fleet) -> _Scene:
     else:
         legs = [_u(rng, LEG_M) for _ in range(_count(rng, (1, 4)))]
     turns = [_sign(rng) * math.radians(_u(rng, (0.0, LEGS_TURN_MAX_DEG))) for _ in legs[1:]]
-    shown = ", ".join(f"{math.degrees(t):+.0f}" for t in turns) or "none"
+    shown = ", ".join(_degrees(t) for t in turns) or "none"
     return _Scene(polyline(legs, turns), (), f"open water, {_many(len(legs), 'leg')}, turns {shown} deg", 0.0)
 
 
@@ -409,7 +414,7 @@ def _wall(rng: np.random.Generator, short: bool, fleet: Fleet, blocked: bool) ->
     detour = 2.0 * min(ends) + 100.0 if blocked else 2.0 * abs(centre) + 50.0
     what = (
         f"{width} gap of 2 d_s + {free:.1f} m, {_side(centre)}, in a {thickness:.1f} m wall "
-        f"{math.degrees(tilt):+.0f} deg off square (ends {ends[0]:.0f} m to port, {ends[1]:.0f} m to starboard)"
+        f"{_degrees(tilt)} deg off square (ends {ends[0]:.0f} m to port, {ends[1]:.0f} m to starboard)"
     )
     if blocked:
         what += f", closed by a rock of radius {plug:.1f} m"
