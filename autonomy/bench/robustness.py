@@ -82,22 +82,26 @@ class RunSpec:
 
 
 CI_SET: tuple[RunSpec, ...] = (
-    RunSpec(4, Kind.LEGS, short=True),
-    RunSpec(7, Kind.LEGS, short=True),
-    RunSpec(1, Kind.CIRCLES, short=True),
-    RunSpec(2, Kind.CIRCLES, short=True),
-    RunSpec(1, Kind.POLYGONS, short=True),
-    RunSpec(14, Kind.POLYGONS, short=True),
-    RunSpec(1, Kind.WALL_GAP, short=True),
-    RunSpec(4, Kind.WALL_GAP, short=True),
-    RunSpec(1, Kind.BLOCKED_GAP, short=True),
-    RunSpec(1, Kind.ROCK_FIELD, short=True),
-    RunSpec(2, Kind.ROCK_FIELD, short=True),
-    RunSpec(8, Kind.PAPER, short=True),
+    RunSpec(66, Kind.LEGS, short=True),
+    RunSpec(46, Kind.LEGS, short=True),
+    RunSpec(70, Kind.CIRCLES, short=True),
+    RunSpec(58, Kind.CIRCLES, short=True),
+    RunSpec(35, Kind.POLYGONS, short=True),
+    RunSpec(37, Kind.POLYGONS, short=True),
+    RunSpec(79, Kind.WALL_GAP, short=True),
+    RunSpec(60, Kind.WALL_GAP, short=True),
+    RunSpec(17, Kind.BLOCKED_GAP, short=True),
+    RunSpec(10, Kind.ROCK_FIELD, short=True),
+    RunSpec(31, Kind.ROCK_FIELD, short=True),
+    RunSpec(48, Kind.PAPER, short=True),
 )
-"""Twelve short missions, every kind at least once, chosen for variety: legs 4 (one leg, a surfacing) and 7
-(a 104 deg turn), a non-convex (polygons 1) and a convex rock (14), a wide gap (wall_gap 1) and a thin one
-(4), the paper's thin passage mirrored (paper 8)."""
+"""Twelve short missions, every kind at least once, so that CI flies them in about a minute and a half.
+
+Chosen without flying them: among seeds 1-80 of each kind, the ones with the
+shortest path time (length / speed) that between them hold a turn (legs 66:
++56 deg) and a surfacing (legs 46, with a -76 deg turn), a convex (polygons
+35) and a non-convex rock (37), a thin (wall_gap 79) and a wide gap (60), and
+the paper's thin passage mirrored (paper 48)."""
 
 
 @dataclass(frozen=True)
