@@ -200,7 +200,7 @@ def test_totals_of_summaries_without_the_newer_figures_are_not_reported() -> Non
 
 def test_the_report_shows_every_figure_and_the_failing_runs_with_why() -> None:
     text = format_robustness(_data(_campaign()))
-    assert "passed 2 of 3; contacts 1 (in 1 runs); worst separation 1.2 m (at least 3); worst clearance 2.5 m" in text
+    assert "passed 2 of 3; contacts 1 (in 1 runs); worst separation 1.2 m (at least 3 m); worst clearance 2.5 m" in text
     assert "ended: goal reached 1, declared stop 1, neither 1; errors 0" in text
     assert "relaxations (spells): cohesion 2, speed 0, safety_margin 1; safe stops 3; aborts 1" in text
     assert "stop: vehicle 2 at 140.5 s: no feasible control for 10 s" in text
@@ -212,6 +212,8 @@ def test_the_report_shows_every_figure_and_the_failing_runs_with_why() -> None:
 def test_the_report_shows_a_figure_not_reported_as_a_dash_never_zero() -> None:
     text = format_robustness(_data([_record()]))
     assert "relaxations (spells): cohesion -, speed -, safety_margin -; safe stops -; aborts -" in text
+    open_water = format_robustness(_data([_record(min_clearance_m=None)]))
+    assert "worst clearance -\n" in open_water  # no obstacle: no clearance, and no unit after the dash
 
 
 # --- the command line ---

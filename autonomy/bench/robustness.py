@@ -398,6 +398,11 @@ def _metres(x: float | None) -> str:
     return "-" if x is None else f"{x:.1f}"
 
 
+def _with_m(x: float | None) -> str:
+    """``1.2 m``, or ``-`` (no obstacle, or not reported)."""
+    return "-" if x is None else f"{x:.1f} m"
+
+
 def _count_or_dash(x: int | None) -> str:
     return "-" if x is None else str(x)
 
@@ -458,8 +463,8 @@ def format_robustness(data: Mapping[str, Any]) -> str:
     relax = ", ".join(f"{k} {_count_or_dash(v)}" for k, v in t["relaxations"].items())
     lines += [
         f"passed {t['passed']} of {t['runs']}; contacts {_count_or_dash(t['contacts'])} "
-        f"(in {t['runs_with_contact']} runs); worst separation {_metres(t['worst_separation_m'])} m "
-        f"(at least {MIN_SEPARATION_M:g}); worst clearance {_metres(t['worst_clearance_m'])} m",
+        f"(in {t['runs_with_contact']} runs); worst separation {_with_m(t['worst_separation_m'])} "
+        f"(at least {MIN_SEPARATION_M:g} m); worst clearance {_with_m(t['worst_clearance_m'])}",
         f"ended: goal reached {t['goal_reached']}, declared stop {t['declared_stop']}, neither {t['neither']}; "
         f"errors {t['errors']}",
         f"relaxations (spells): {relax}; safe stops {_count_or_dash(t['safe_stops'])}; "
