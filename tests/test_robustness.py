@@ -47,6 +47,11 @@ def test_the_ci_set_is_at_least_twelve_short_missions_covering_every_kind() -> N
     assert {spec.kind for spec in CI_SET} == set(KINDS)
 
 
+def test_the_ci_set_comes_longest_duration_first() -> None:
+    durations = [generate_scenario(s.seed, s.kind, s.short).duration_s for s in CI_SET]
+    assert durations == sorted(durations, reverse=True)
+
+
 def test_the_ci_set_has_a_thin_and_a_wide_gap_and_the_mirrored_paper() -> None:
     features = [generate_scenario(s.seed, s.kind, s.short).feature for s in CI_SET]
     assert any(f.startswith("thin gap") for f in features)

@@ -82,26 +82,31 @@ class RunSpec:
 
 
 CI_SET: tuple[RunSpec, ...] = (
-    RunSpec(66, Kind.LEGS, short=True),
-    RunSpec(46, Kind.LEGS, short=True),
-    RunSpec(70, Kind.CIRCLES, short=True),
-    RunSpec(58, Kind.CIRCLES, short=True),
-    RunSpec(35, Kind.POLYGONS, short=True),
-    RunSpec(37, Kind.POLYGONS, short=True),
-    RunSpec(79, Kind.WALL_GAP, short=True),
-    RunSpec(60, Kind.WALL_GAP, short=True),
     RunSpec(17, Kind.BLOCKED_GAP, short=True),
+    RunSpec(46, Kind.LEGS, short=True),
+    RunSpec(48, Kind.PAPER, short=True),
     RunSpec(10, Kind.ROCK_FIELD, short=True),
     RunSpec(31, Kind.ROCK_FIELD, short=True),
-    RunSpec(48, Kind.PAPER, short=True),
+    RunSpec(79, Kind.WALL_GAP, short=True),
+    RunSpec(37, Kind.POLYGONS, short=True),
+    RunSpec(60, Kind.WALL_GAP, short=True),
+    RunSpec(35, Kind.POLYGONS, short=True),
+    RunSpec(58, Kind.CIRCLES, short=True),
+    RunSpec(70, Kind.CIRCLES, short=True),
+    RunSpec(66, Kind.LEGS, short=True),
 )
-"""Twelve short missions, every kind at least once, so that CI flies them in about a minute and a half.
+"""Twelve short missions, every kind at least once, chosen for CI's budget (about 90 s on two cores).
 
 Chosen without flying them: among seeds 1-80 of each kind, the ones with the
 shortest path time (length / speed) that between them hold a turn (legs 66:
 +56 deg) and a surfacing (legs 46, with a -76 deg turn), a convex (polygons
 35) and a non-convex rock (37), a thin (wall_gap 79) and a wide gap (60), and
-the paper's thin passage mirrored (paper 48)."""
+the paper's thin passage mirrored (paper 48).  In order of their duration_s,
+longest first, so that pytest-xdist, handing them out in this order, ends
+both workers closer together.  A run that ends at its goal flies 220-350 s
+of simulated time (12-17 s on a quiet core); one that declares a stop flies
+on until the stall watchdog moves its mission on (500-700 s), and that is
+what keeps the set over the budget while some of them do."""
 
 
 @dataclass(frozen=True)
