@@ -58,6 +58,19 @@ def test_a_noisy_straight_line_is_too_flat_to_fit() -> None:
     assert fit_circle(np.column_stack((100.0 + s, 5.0 + noise))) is None
 
 
+def test_four_returns_of_a_straight_wall_fit_no_circle_above_the_range_noise() -> None:
+    # 9.5 m along a straight face, 0.05 m off it: without the floor they fitted a 45 m "rock" (wall_gap-101).
+    pts = np.array([[100.0, 0.0], [100.05, 3.0], [100.04, 6.5], [100.0, 9.5]])
+    assert fit_circle(pts) is not None
+    assert fit_circle(pts, noise_floor_m=0.1) is None
+
+
+def test_exact_points_on_a_curved_arc_still_fit_above_the_noise_floor() -> None:
+    a = np.linspace(0.0, math.radians(60.0), 5)
+    fit = fit_circle(np.column_stack((25.0 * np.cos(a), 25.0 * np.sin(a))), noise_floor_m=0.1)
+    assert fit is not None and fit.radius_m == pytest.approx(25.0)
+
+
 def test_fewer_than_three_or_coincident_points_have_no_circle() -> None:
     assert fit_circle([[0.0, 0.0], [1.0, 1.0]]) is None
     assert fit_circle([[2.0, 3.0]] * 5) is None
@@ -68,3 +81,5 @@ def test_bad_input_is_an_input_error() -> None:
         fit_circle(np.zeros((4, 3)))
     with pytest.raises(InputError, match="finite"):
         fit_circle([[0.0, 0.0], [1.0, math.nan], [2.0, 0.0]])
+    with pytest.raises(InputError, match="noise_floor_m >= 0"):
+        fit_circle([[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]], noise_floor_m=-0.1)

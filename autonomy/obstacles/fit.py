@@ -39,6 +39,13 @@ Guards (the fit returns ``None``; callers fall back to the enclosing circle)
   fits the noise); a 60 deg arc of a 25 m rock under 0.1 m range noise gives
   about 10.  This is the "too small an arc" guard: it scales with the noise,
   so exact points on a short arc still fit (they do define the circle).
+  The residual it uses is at least ``noise_floor_m`` (the map passes the
+  range noise, 0.1 m): three points always fit exactly and four nearly so,
+  and a residual of zero says nothing about the noise.  Without the floor,
+  three or four returns of a straight wall 2 to 7 m long fitted circles of
+  17 to 91 m radius (wall_gap-101, each claiming the water behind the wall
+  and the gap beside it); with it a fit needs its points to spread at least
+  0.3 m across their axis (a sagitta of about 1 m).
 * The algebraic curvature coefficient vanishes (|A| at rounding level) or
   a radius comes out non-finite: the best conic is a line.
 
@@ -156,6 +163,7 @@ def fit_circle(
     *,
     max_iterations: int = 10,
     min_curvature_snr: float = 3.0,
+    noise_floor_m: float = 0.0,
 ) -> FittedCircle | None:
     """The least-squares circle through ``(N, 2)`` points: Taubin's algebraic fit refined by Gauss-Newton.
 
@@ -166,6 +174,8 @@ def fit_circle(
         min_curvature_snr: the points' RMS spread across their principal
             axis must exceed this times the fit's RMS residual, or the arc
             is too flat, for the noise on it, to tell its curvature (None).
+        noise_floor_m: the residual that test uses is at least this (the
+            points' known noise, the range finder's): see the module docstring.
 
     Returns:
         The circle, or ``None`` for degenerate input (fewer than 3 points,
@@ -179,6 +189,8 @@ def fit_circle(
         raise InputError(f"fit_circle: expected max_iterations >= 0, got {max_iterations!r}")
     if not (math.isfinite(min_curvature_snr) and min_curvature_snr >= 0.0):
         raise InputError(f"fit_circle: expected min_curvature_snr >= 0, got {min_curvature_snr!r}")
+    if not (math.isfinite(noise_floor_m) and noise_floor_m >= 0.0):
+        raise InputError(f"fit_circle: expected noise_floor_m >= 0, got {noise_floor_m!r}")
     pts = _as_points(points_ne_m)
     if pts.shape[0] < 3:
         return None
@@ -198,7 +210,7 @@ def fit_circle(
         return None
     rms = math.sqrt(_cost(x, y, a, b, r) / pts.shape[0]) * scale
     across_rms = float(sv[1]) / math.sqrt(pts.shape[0])
-    if across_rms < min_curvature_snr * rms:
+    if across_rms < min_curvature_snr * max(rms, noise_floor_m):
         return None
     return FittedCircle(
         (float(origin[0] + a * scale), float(origin[1] + b * scale)),
