@@ -55,11 +55,18 @@ class Estimate:
 
 @dataclass(frozen=True)
 class CircleObstacle:
-    """An obstacle as the autonomy models it: a circle, kept ``safety_m`` (d_s) clear of."""
+    """An obstacle as the autonomy models it: a circle, kept ``safety_m`` (d_s) clear of.
+
+    A wall or a non-convex rock is several circles of one obstacle (the map's
+    parts, autonomy/obstacles/map.py), which share ``obstacle_id``: their
+    overlaps are not passages between obstacles (passage.py).
+    """
 
     center_ne_m: tuple[float, float]
     radius_m: float
     safety_m: float
+    obstacle_id: int | None = None
+    """The map's obstacle this circle is (one of the circles of); None: a circle that is an obstacle of its own."""
 
 
 @dataclass(frozen=True)

@@ -151,3 +151,21 @@ def test_bad_inputs_are_input_errors() -> None:
         classify_passage(1.0, -1.0, 0.0)
     with pytest.raises(InputError, match="reach_m >= 0"):
         passages_along(*PATH, (O1, O2), pattern_width_m=0.0, vehicle_margin_m=0.0, reach_m=-1.0)
+
+
+def test_two_circles_of_one_obstacle_are_not_a_passage() -> None:
+    # A wall's parts across the path, 10 m apart: the water between them is the wall's, not a gate.
+    a = CircleObstacle((100.0, -5.0), 4.0, D_S, obstacle_id=7)
+    b = CircleObstacle((100.0, 5.0), 4.0, D_S, obstacle_id=7)
+    assert passages_along(*PATH, (a, b), pattern_width_m=0.0, vehicle_margin_m=MARGIN_M, reach_m=5.0) == ()
+    apart = (a, CircleObstacle((100.0, 5.0), 4.0, D_S, obstacle_id=8))
+    (p,) = passages_along(*PATH, apart, pattern_width_m=0.0, vehicle_margin_m=MARGIN_M, reach_m=5.0)
+    assert p.width is PassageWidth.BLOCKED
+
+
+def test_a_gate_that_crosses_a_third_circle_is_not_a_passage() -> None:
+    # Two walls' ends 40 m apart across the path with a rock between: the passages are either side of the rock.
+    left, right = CircleObstacle((100.0, -20.0), 4.0, D_S), CircleObstacle((100.0, 20.0), 4.0, D_S)
+    rock = CircleObstacle((100.0, 3.0), 6.0, D_S)
+    found = passages_along(*PATH, (left, right, rock), pattern_width_m=0.0, vehicle_margin_m=MARGIN_M, reach_m=30.0)
+    assert {frozenset((p.first, p.second)) for p in found} == {frozenset((0, 2)), frozenset((1, 2))}

@@ -274,24 +274,91 @@ def passages_along(
         vehicle_margin_m: a vehicle's own margin.
         reach_m: a gate farther than this from the segment is not "next to" it.
 
-    Every pair is examined (O(K^2) for K obstacles; K is tens at most).  A
-    pair is kept when the segment crosses its gate (THROUGH), or when the
+    A pair is kept when the segment crosses its gate (THROUGH), or when the
     gate is within ``reach_m`` of the segment and not behind its start
     (BESIDE; ``along_m >= 0``).  A pair behind the vehicle is never kept.
+    Two kinds of pair are not passages at all:
+
+    * two circles of one obstacle (the same ``obstacle_id``): the map covers
+      a wall or a non-convex rock by several circles (map.py's parts), and
+      their overlaps, or the gaps under the link distance between them, are
+      the obstacle's own body, not water between two obstacles;
+    * a pair whose free gate crosses a third circle: that water is not free.
+      Between far circles of two walls the gate runs along the walls through
+      the circles between, and between the walls of a gap with a rock in it,
+      through the rock; the pairs with the third circle are the passages.
+
+    The pairs are screened first, vectorised (with walls as parts, K is a
+    hundred circles or more, and the geometry below is scalar): a pair both
+    of whose centres lie more than ``reach_m`` to the same side of the path's
+    line, or both behind its start, or both more than ``reach_m`` beyond its
+    end, cannot be kept (every point of its gate, on the segment of centres,
+    is as far), so only the others get the geometry.
     """
     if not (math.isfinite(reach_m) and reach_m >= 0.0):
         raise InputError(f"passages_along: expected reach_m >= 0, got {reach_m!r}")
     found: list[Passage] = []
-    for i in range(len(obstacles)):
-        for j in range(i + 1, len(obstacles)):
-            geometry, through = passage_between(obstacles[i], obstacles[j], start_ne_m, end_ne_m)
-            if through:
-                relation = PathRelation.THROUGH
-            elif geometry.lateral_m <= reach_m and geometry.along_m >= 0.0:
-                relation = PathRelation.BESIDE
-            else:
-                continue
-            width = classify_passage(geometry.criterion_m, pattern_width_m, vehicle_margin_m)
-            found.append(Passage(i, j, geometry, width, relation))
+    for i, j in _candidate_pairs(start_ne_m, end_ne_m, obstacles, reach_m):
+        geometry, through = passage_between(obstacles[i], obstacles[j], start_ne_m, end_ne_m)
+        if through:
+            relation = PathRelation.THROUGH
+        elif geometry.lateral_m <= reach_m and geometry.along_m >= 0.0:
+            relation = PathRelation.BESIDE
+        else:
+            continue
+        if _gate_crosses_another(obstacles, i, j):
+            continue
+        width = classify_passage(geometry.criterion_m, pattern_width_m, vehicle_margin_m)
+        found.append(Passage(i, j, geometry, width, relation))
     found.sort(key=lambda p: (p.geometry.along_m, p.first, p.second))
     return tuple(found)
+
+
+def _candidate_pairs(
+    start_ne_m: tuple[float, float],
+    end_ne_m: tuple[float, float],
+    obstacles: Sequence[CircleObstacle],
+    reach_m: float,
+) -> list[tuple[int, int]]:
+    """Pairs (i < j) of circles of different obstacles that the screen of :func:`passages_along` leaves."""
+    k = len(obstacles)
+    if k < 2:
+        return []
+    p0 = _point(start_ne_m, "passage: start_ne_m")
+    p1 = _point(end_ne_m, "passage: end_ne_m")
+    length = float(np.hypot(*(p1 - p0)))
+    if length == 0.0:
+        raise InputError(f"passage: expected a path segment of non-zero length, got start = end = {start_ne_m!r}")
+    t = (p1 - p0) / length
+    rel = np.array([o.center_ne_m for o in obstacles], dtype=np.float64) - p0
+    along = rel @ t
+    cross = rel[:, 1] * t[0] - rel[:, 0] * t[1]
+    group = np.array([-1 - n if o.obstacle_id is None else o.obstacle_id for n, o in enumerate(obstacles)])
+    i, j = np.triu_indices(k, 1)
+    same_side = ((cross[i] > reach_m) & (cross[j] > reach_m)) | ((cross[i] < -reach_m) & (cross[j] < -reach_m))
+    behind = (along[i] < 0.0) & (along[j] < 0.0)
+    beyond = (along[i] > length + reach_m) & (along[j] > length + reach_m)
+    keep = (group[i] != group[j]) & ~same_side & ~behind & ~beyond
+    return [(int(a), int(b)) for a, b in zip(i[keep], j[keep], strict=True)]
+
+
+def _gate_crosses_another(obstacles: Sequence[CircleObstacle], i: int, j: int) -> bool:
+    """Whether the free gate ``[C1 + R1 u, C2 - R2 u]`` of circles i and j enters a third circle (R_k, strictly).
+
+    Circles that touch or overlap have no free gate (a point in their
+    overlap): nothing crosses it, and the pair reads blocked on its own.
+    """
+    o1, o2 = obstacles[i], obstacles[j]
+    c1, c2 = np.asarray(o1.center_ne_m, dtype=np.float64), np.asarray(o2.center_ne_m, dtype=np.float64)
+    span = float(np.hypot(*(c2 - c1)))
+    gap = span - o1.radius_m - o2.radius_m
+    if gap <= 0.0 or len(obstacles) < 3:
+        return False
+    u = (c2 - c1) / span
+    g1 = c1 + o1.radius_m * u
+    others = [k for k in range(len(obstacles)) if k not in (i, j)]
+    centres = np.array([obstacles[k].center_ne_m for k in others], dtype=np.float64)
+    radii = np.array([obstacles[k].radius_m for k in others], dtype=np.float64)
+    s = np.clip((centres - g1) @ u, 0.0, gap)
+    nearest = g1 + s[:, None] * u
+    return bool(np.any(np.hypot(*(centres - nearest).T) < radii))
