@@ -198,7 +198,7 @@ def _matched(m: ObstacleMap) -> list[tuple[Circle, CircleObstacle, float, float]
     out = []
     for truth in (O1, O2, O3):
         rec = min(recs, key=lambda r: math.dist(r.center_ne_m, truth.center_ne_m))
-        obstacle = CircleObstacle(rec.center_ne_m, rec.keep_clear_radius_m, D_S)
+        obstacle = CircleObstacle(rec.center_ne_m, rec.keep_clear_radius_m, D_S, rec.obstacle_id)
         out.append((truth, obstacle, math.dist(rec.center_ne_m, truth.center_ne_m), rec.radius_m - truth.radius_m))
     return out
 

@@ -9,7 +9,9 @@
                                             │
                      single-linkage clusters (cluster.py, cKDTree)
                                             │
-                     smallest enclosing circles (welzl.py, Welzl 1991)
+                     smallest enclosing circles (welzl.py, Welzl 1991), or fitted
+                     (fit.py); a wall or non-convex rock: its parts, circles of
+                     at most part_max_radius_m over a world grid (map.py)
                                             │
     ObstacleSighting ──add_sighting──> ObstacleMap (map.py) ──> CircleObstacle for the controller
       (a neighbour's OBSTACLE)              │                ──> ObstacleSighting to share
@@ -35,6 +37,7 @@ from autonomy.obstacles.map import (
     angular_coverage,
     combine_confidence,
     keep_clear_radius_m,
+    one_round_obstacle,
 )
 from autonomy.obstacles.passage import (
     Passage,
@@ -70,6 +73,7 @@ __all__ = [
     "cluster_points",
     "combine_confidence",
     "keep_clear_radius_m",
+    "one_round_obstacle",
     "passage_between",
     "passage_criterion_m",
     "passages_along",

@@ -111,13 +111,20 @@ __all__ = [
     "ObstacleMapConfig",
     "ObstacleSighting",
     "angular_coverage",
+    "cell_keys",
     "combine_confidence",
     "fuse_circles",
     "keep_clear_radius_m",
+    "one_round_obstacle",
     "own_circle",
+    "part_circles",
+    "thin_by_cell",
 ]
 
 FloatArray = NDArray[np.float64]
+
+_PART_JOIN_GAP_M = 1.0
+"""A neighbour's part joins the obstacle whose circle it comes this near, edge to edge (see _track_matching)."""
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False) -> None:
@@ -159,6 +166,21 @@ class ObstacleMapConfig:
         fit_max_rms_m: a fit whose points scatter more than this (RMS) about
             it is not of one round obstacle (two rocks in one cluster, a
             rough or angular face): the enclosing circle is kept.
+        part_max_radius_m: the largest circle an obstacle that is not one
+            round rock (a wall, a non-convex rock: see :func:`one_round_obstacle`)
+            is covered by; its parts are the circles of its own points in the
+            cells of a world grid of side ``sqrt(2)`` times this (see
+            :func:`part_circles`).  Why 4 m: a part claims at most its radius
+            of water beyond the points it covers (across a wall's face), so a
+            passage between a wall and the next obstacle closes by at most
+            that on the wall's side; the narrowest passage worth telling apart
+            is ``2 d_s`` plus a vehicle's margin (9 m for d_s 4 m, cluster.py),
+            and the keep-clear circle already adds k sigma (1.4 to 4.6 m on
+            paper-fig6).  Parts of d_s scale (the paper's 4 m; 3.5 to 4.7 m in
+            the generated scenarios) keep that loss under d_s; smaller parts
+            gain little under the k sigma every circle carries, and cost
+            circles (a 200 m wall is 35 to 50 of them) in the controller,
+            the passages and the flight log.
     """
 
     safety_m: float
@@ -176,6 +198,7 @@ class ObstacleMapConfig:
     fit_arcs: bool = True
     fit_max_radius_m: float = 100.0
     fit_max_rms_m: float = 1.0
+    part_max_radius_m: float = 4.0
 
     def __post_init__(self) -> None:
         _positive("safety_m", self.safety_m, allow_zero=True)
@@ -190,12 +213,18 @@ class ObstacleMapConfig:
         _positive("change_threshold_m", self.change_threshold_m, allow_zero=True)
         _positive("fit_max_radius_m", self.fit_max_radius_m)
         _positive("fit_max_rms_m", self.fit_max_rms_m)
+        _positive("part_max_radius_m", self.part_max_radius_m)
         if self.min_cluster_points < 1:
             raise InputError(f"ObstacleMapConfig.min_cluster_points: expected >= 1, got {self.min_cluster_points}")
         if self.neighbour_perimeter_points < 3:
             raise InputError(
                 f"ObstacleMapConfig.neighbour_perimeter_points: expected >= 3, got {self.neighbour_perimeter_points}"
             )
+
+    @property
+    def part_cell_m(self) -> float:
+        """Side of the grid whose cells make the parts: ``sqrt(2) R_part`` (a cell's circle is at most ``R_part``)."""
+        return math.sqrt(2.0) * self.part_max_radius_m
 
 
 @dataclass(frozen=True)
@@ -250,6 +279,16 @@ class MappedObstacle:
     fitted: bool = False
     """The own points' circle is the least-squares fit of their arc (centre) with ``max |p - c|`` (radius),
     not their smallest enclosing circle: they cover under half the outline."""
+    parts: tuple[EnclosingCircle, ...] = ()
+    """Empty: the obstacle is its one keep-clear circle.  Else it is not one round rock
+    (:func:`one_round_obstacle`) and these keep-clear circles, each at most ``part_max_radius_m`` plus
+    k sigma, are what the controller keeps clear of; ``center_ne_m`` and the radii above then describe the
+    own points' enclosing circle only."""
+
+    @property
+    def keep_clear_circles(self) -> tuple[EnclosingCircle, ...]:
+        """The circles the controller gets for this obstacle: the parts, or the one keep-clear circle."""
+        return self.parts or (EnclosingCircle(self.center_ne_m, self.keep_clear_radius_m),)
 
 
 @dataclass(frozen=True)
@@ -348,13 +387,105 @@ def own_circle(points_ne_m: FloatArray, config: ObstacleMapConfig) -> tuple[Encl
     mec = smallest_enclosing_circle(points_ne_m)
     if not config.fit_arcs or points_ne_m.shape[0] < 3:
         return mec, False
-    fit = fit_circle(points_ne_m)
+    fit = fit_circle(points_ne_m, noise_floor_m=config.range_std_m)
     if fit is None or fit.radius_m > config.fit_max_radius_m or fit.rms_residual_m > config.fit_max_rms_m:
         return mec, False
     if angular_coverage(points_ne_m, fit.center_ne_m) > 0.5:
         return mec, False
     d = np.hypot(points_ne_m[:, 0] - fit.center_ne_m[0], points_ne_m[:, 1] - fit.center_ne_m[1])
     return EnclosingCircle(fit.center_ne_m, float(d.max())), True
+
+
+def one_round_obstacle(
+    points_ne_m: FloatArray, circle: EnclosingCircle, fitted: bool, config: ObstacleMapConfig
+) -> bool:
+    """Whether the one circle of :func:`own_circle` models the points, or they are covered by parts.
+
+    One circle (exactly as :func:`own_circle` gives it) when any of:
+
+    * it is the fitted circle: the points lie on an arc of a round rock
+      (fit.py's guards and the plausibility bounds held);
+    * it is no larger than ``part_max_radius_m``: parts could not be smaller;
+    * a circle fits the points all the same (:func:`fit_circle` exists, RMS
+      <= ``fit_max_rms_m``, radius <= ``fit_max_radius_m``) and only the
+      coverage rule chose the enclosing circle: seen more than half round,
+      the enclosing circle of a round rock is that rock.
+
+    Otherwise no circle models the points: they lie on a line (a wall's face:
+    no curvature above the noise), on a curve flatter than any plausible
+    rock (the fit's radius above ``fit_max_radius_m``), or scatter more than
+    ``fit_max_rms_m`` about their best circle (a wall's face and its end, a
+    non-convex rock), and their one enclosing circle, of half the wall's
+    length, claims water where nothing was seen: a gap next to the wall, the
+    path through it.  Then :func:`part_circles` covers them.
+
+    Why the fit's residual and not a shape ratio (the enclosing circle's
+    area against the points' hull, or the principal axes' ratio): an arc of
+    a rock seen from one side is as thin as a wall's face (a 60 deg arc of a
+    25 m rock is 25 m long and 3.3 m deep, its hull a tenth of its circle);
+    what tells them apart is that the arc's points lie on one circle, which
+    is what the residual measures, against the range noise (fit.py's
+    curvature guard) and against ``fit_max_rms_m``.  On paper-fig6 every
+    circle of every vehicle's map is fitted or is this third case (705 own
+    circles flown, the unfitted ones with RMS 0.09 to 0.29 m), so its rocks
+    stay one circle each.
+    """
+    if fitted or circle.radius_m <= config.part_max_radius_m:
+        return True
+    fit = fit_circle(points_ne_m, noise_floor_m=config.range_std_m)
+    return fit is not None and fit.radius_m <= config.fit_max_radius_m and fit.rms_residual_m <= config.fit_max_rms_m
+
+
+def cell_keys(points_ne_m: FloatArray, cell_m: float) -> NDArray[np.int64]:
+    """The cell of the world grid of side ``cell_m`` each point falls in, as one integer per point.
+
+    Cell ``(i, j) = (floor(n / cell_m), floor(e / cell_m))``, packed as
+    ``i * 2^32 + (j mod 2^32)``: unique for |i|, |j| < 2^31, and sorted by
+    ``i`` first.  The grid is the world's, not the obstacle's, so a cell's
+    circle changes only when points land in that cell.
+    """
+    ij = np.floor(np.asarray(points_ne_m, dtype=np.float64).reshape(-1, 2) / cell_m).astype(np.int64)
+    keys: NDArray[np.int64] = (ij[:, 0] << 32) | (ij[:, 1] & 0xFFFFFFFF)
+    return keys
+
+
+def thin_by_cell(
+    points_ne_m: FloatArray, sigma_m: FloatArray, keys: NDArray[np.int64]
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Each cell's points (and sigmas) thinned to the vertices of their convex hull, in cell order.
+
+    The circle of a cell holds the hull of its points if it holds the
+    vertices (a disc is convex), so every point thinned away stays inside
+    its cell's part; memory is then bounded by the cells an obstacle covers
+    times the vertices of a hull of noisy points in a cell (a handful), not
+    by the time it has been seen.
+    """
+    if keys.size == 0:
+        return np.empty((0, 2)), np.empty(0), np.empty(0, dtype=np.int64)
+    order = np.argsort(keys, kind="stable")
+    p, s, k = points_ne_m[order], sigma_m[order], keys[order]
+    out_p: list[FloatArray] = []
+    out_s: list[FloatArray] = []
+    out_k: list[NDArray[np.int64]] = []
+    for idx in np.split(np.arange(k.size), np.flatnonzero(np.diff(k)) + 1):
+        hull, hull_sigma = _hull(p[idx], s[idx])
+        out_p.append(hull)
+        out_s.append(hull_sigma)
+        out_k.append(np.full(hull.shape[0], k[idx[0]], dtype=np.int64))
+    return np.concatenate(out_p), np.concatenate(out_s), np.concatenate(out_k)
+
+
+def part_circles(
+    points_ne_m: FloatArray, sigma_m: FloatArray, inflation_sigmas: float
+) -> tuple[EnclosingCircle, EnclosingCircle]:
+    """One part: the smallest enclosing circle of one cell's points, and that circle grown to hold each by k sigma.
+
+    ``(bare, keep)``: ``bare`` has radius at most half the cell's diagonal
+    (``part_max_radius_m`` for the map's cells), ``keep`` radius
+    ``max(R, max_i |p_i - c| + k sigma_i)`` about the same centre.
+    """
+    bare = smallest_enclosing_circle(points_ne_m)
+    return bare, holding_points(bare, points_ne_m, sigma_m, inflation_sigmas)
 
 
 def _hull(points: FloatArray, sigma: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -397,7 +528,22 @@ class _Track:
     own_circle: EnclosingCircle | None = None
     fitted: bool = False
     sigma_m: float = 0.0
-    versioned: EnclosingCircle | None = None
+    round: bool = True
+    """One circle models it (:func:`one_round_obstacle`); else it is its parts."""
+    cell_points: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    """The own points thinned per cell of the part grid (:func:`thin_by_cell`), with their sigmas and cells."""
+    cell_sigma: FloatArray = field(default_factory=lambda: np.empty(0))
+    cell_keys: NDArray[np.int64] = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    dirty: set[int] = field(default_factory=set)
+    """Cells whose points changed since their part was last computed."""
+    own_parts: dict[int, tuple[EnclosingCircle, EnclosingCircle]] = field(default_factory=dict)
+    """Cell -> (bare, keep-clear) part circle of the own points in it (computed while not round)."""
+    parts: tuple[EnclosingCircle, ...] = ()
+    """The keep-clear circles when not round: the own parts, then the neighbours' circles kept beside them."""
+    part_ids: dict[int, int] = field(default_factory=dict)
+    """Cell -> the id its part is shared under (the sender's id for it on the wire, modulo 64)."""
+    part_shared: dict[int, EnclosingCircle] = field(default_factory=dict)
+    versioned: tuple[EnclosingCircle, ...] | None = None
     shared: EnclosingCircle | None = None
 
 
@@ -428,6 +574,11 @@ class ObstacleMap:
 
     def __len__(self) -> int:
         return len(self._tracks)
+
+    @property
+    def points_held(self) -> int:
+        """Own points the map keeps, all obstacles: their hulls, and each cell's hull for the parts."""
+        return sum(t.own_points.shape[0] + t.cell_points.shape[0] for t in self._tracks.values())
 
     # ------------------------------------------------------------------ inputs
 
@@ -523,10 +674,18 @@ class ObstacleMap:
     # ----------------------------------------------------------------- outputs
 
     def obstacles(self) -> tuple[CircleObstacle, ...]:
-        """The obstacles for the controller: keep-clear circles with d_s, in id order."""
+        """The obstacles for the controller: keep-clear circles with d_s, in id order (an obstacle's parts together).
+
+        Each circle carries its obstacle's id, so the parts of one wall are
+        not read as passages between obstacles (passage.py).
+        """
         if self._obstacles is None:
             d_s = self.config.safety_m
-            self._obstacles = tuple(CircleObstacle(r.center_ne_m, r.keep_clear_radius_m, d_s) for r in self.records())
+            self._obstacles = tuple(
+                CircleObstacle(c.center_ne_m, c.radius_m, d_s, r.obstacle_id)
+                for r in self.records()
+                for c in r.keep_clear_circles
+            )
         return self._obstacles
 
     def records(self) -> tuple[MappedObstacle, ...]:
@@ -539,12 +698,13 @@ class ObstacleMap:
         """Own obstacles new or changed (by more than the threshold) since last shared, as OBSTACLE contents.
 
         The circle shared is that of this vehicle's own points only (never
-        what it heard), inflated by its own points' sigma.
+        what it heard), inflated by its own points' sigma.  An obstacle that
+        is its parts is shared by :meth:`parts_to_share` instead.
         """
         out: list[ObstacleSighting] = []
         for _, track in sorted(self._tracks.items()):
             own = track.own_circle
-            if own is None:
+            if own is None or not track.round:
                 continue
             sigma = float(track.own_sigma.max())
             shared = EnclosingCircle(
@@ -553,12 +713,57 @@ class ObstacleMap:
             if track.shared is not None and not self._moved(track.shared, shared):
                 continue
             track.shared = shared
+            track.part_shared.clear()  # the receivers' copy of the part under this id is replaced: share anew
             own_conf = self._own_confidence(track)
             out.append(
                 ObstacleSighting(
                     t_s, sender_id, shared.center_ne_m, shared.radius_m, own_conf, obstacle_id=track.obstacle_id % 64
                 )
             )
+        return tuple(out)
+
+    def parts_to_share(self, sender_id: int, t_s: float) -> tuple[ObstacleSighting, ...]:
+        """The own parts new or changed (by more than the threshold) since last shared: one OBSTACLE each.
+
+        Each part is shared as an obstacle of its own, under an id of its own
+        (drawn from the obstacles' ids, so no two alive ids of this map are
+        the same before they wrap modulo 64), in the unchanged OBSTACLE
+        message (54 bits): beside a NAV a 32-byte frame holds one when
+        authenticated (27 bytes; two take 34) and two when not (30 bytes;
+        docs/acoustic.md), where a wall's tens of circles in one message
+        would not fit at all, and a part index beside the obstacle's id would
+        cost bits in every OBSTACLE and buy the receiver nothing it files
+        differently.  The first part shared of an obstacle once shared whole
+        takes the obstacle's own id, the one nearest that circle's centre: a
+        receiver's copy of the one big circle (the wall's, the gap closed)
+        is replaced, not left beside the parts.  The receiver files each as
+        any sighting (:meth:`add_sighting`).  How often they go: the caller's
+        (the vehicle's Avoidance sends parts one at a time, when nothing else
+        waits for the link).  Confidence: the obstacle's own.
+        """
+        out: list[ObstacleSighting] = []
+        for _, track in sorted(self._tracks.items()):
+            if track.round or not track.own_parts:
+                continue
+            if track.obstacle_id not in track.part_ids.values():
+                old = track.shared
+                first = min(track.own_parts, key=lambda key: _distance_to(track.own_parts[key][1], old))
+                track.part_ids[first] = track.obstacle_id
+                track.shared = None
+            conf = self._own_confidence(track)
+            for key, keep in _along_the_obstacle(track):
+                last = track.part_shared.get(key)
+                if last is not None and not self._moved(last, keep):
+                    continue
+                if key not in track.part_ids:
+                    track.part_ids[key] = self._next_id
+                    self._next_id += 1
+                track.part_shared[key] = keep
+                out.append(
+                    ObstacleSighting(
+                        t_s, sender_id, keep.center_ne_m, keep.radius_m, conf, obstacle_id=track.part_ids[key] % 64
+                    )
+                )
         return tuple(out)
 
     # --------------------------------------------------------------- internals
@@ -588,25 +793,52 @@ class ObstacleMap:
         The reference circle is the bare own circle (the fitted circle claims
         the far side of the rock the own points saw), or for a track heard
         of only, its keep-clear circle.  Never the union with what was heard.
+        For an obstacle that is its parts, the bare parts: its one enclosing
+        circle, of half a wall's length, would take in the next wall's points.
         """
         best: _Track | None = None
         best_gap = self.config.merge_gap_m
         for _, t in sorted(self._tracks.items()):
-            ref = t.own_circle if t.own_circle is not None else t.keep
-            d = np.hypot(points[:, 0] - ref.center_ne_m[0], points[:, 1] - ref.center_ne_m[1])
-            g = float((d - ref.radius_m).min())
-            if g < best_gap:
-                best, best_gap = t, g
+            if not t.round:
+                refs = [bare for bare, _ in t.own_parts.values()]
+            elif t.own_circle is not None:
+                refs = [t.own_circle]
+            else:
+                refs = list(t.parts or (t.keep,))
+            for ref in refs:
+                d = np.hypot(points[:, 0] - ref.center_ne_m[0], points[:, 1] - ref.center_ne_m[1])
+                g = float((d - ref.radius_m).min())
+                if g < best_gap:
+                    best, best_gap = t, g
         return best
 
     def _track_matching(self, center: tuple[float, float], radius_m: float) -> _Track | None:
-        """The track with the nearest centre among those where one circle holds the other's centre."""
+        """The track with the nearest centre among those where one circle holds the other's centre.
+
+        For an obstacle that is its parts, each part is such a circle.  A
+        part-sized report (:meth:`_part_sized`: a neighbour shares a wall as
+        parts) matches a circle it overlaps or comes within
+        :data:`_PART_JOIN_GAP_M` of, the nearest edge first: a wall's parts
+        are some metres apart and seldom hold each other's centres, so the
+        parts of one wall heard one by one join one obstacle here, not one
+        each (each new id set off another characterisation in B).  Adjacent
+        parts of a face come no further apart than the returns' spacing less
+        k sigma each (0.5 m at most on a 200 m face seen whole); across a
+        passage worth the name (2 d_s plus a margin: 9 m at least) keep-clear
+        circles come within 1 m only when k sigma exceeds 4 m.
+        """
         best: _Track | None = None
         best_d = math.inf
+        part = radius_m <= 2.0 * self.config.part_max_radius_m
         for _, t in sorted(self._tracks.items()):
-            d = math.dist(center, t.keep.center_ne_m)
-            if d < max(radius_m, t.keep.radius_m) and d < best_d:
-                best, best_d = t, d
+            for circle in t.parts or (t.keep,):
+                d = math.dist(center, circle.center_ne_m)
+                if part:
+                    d -= radius_m + circle.radius_m
+                    if d < _PART_JOIN_GAP_M and d < best_d:
+                        best, best_d = t, d
+                elif d < max(radius_m, circle.radius_m) and d < best_d:
+                    best, best_d = t, d
         return best
 
     def _merge_tracks(self, tracks: list[_Track], removed: list[int]) -> _Track:
@@ -615,6 +847,8 @@ class ObstacleMap:
         for other in tracks[1:]:
             target.own_points = np.concatenate([target.own_points, other.own_points])
             target.own_sigma = np.concatenate([target.own_sigma, other.own_sigma])
+            self._add_to_cells(target, other.cell_points, other.cell_sigma)
+            target.part_ids = {**other.part_ids, **target.part_ids}
             target.own_sightings += other.own_sightings
             for key, report in other.heard.items():
                 # Both were separate obstacles to that sender too: both reports are kept, by their own ids.
@@ -636,10 +870,51 @@ class ObstacleMap:
         # paper-fig6): the own circle, a function of the hull alone, is then the same and not refitted.
         same = np.array_equal(hull, track.own_points) and np.array_equal(hull_sigma, track.own_sigma)
         track.own_points, track.own_sigma = hull, hull_sigma
+        self._add_to_cells(track, cluster.points_ne_m, cluster.sigma_m)
         track.sightings += 1
         track.own_sightings += 1
         track.last_seen_t_s = max(track.last_seen_t_s, t_s)
         self._refit(track, own_unchanged=same)
+
+    def _add_to_cells(self, track: _Track, points: FloatArray, sigma: FloatArray) -> None:
+        """Union points into the track's per-cell store, re-thinning only the cells they fall in."""
+        if points.shape[0] == 0:
+            return
+        keys = cell_keys(points, self.config.part_cell_m)
+        touched = np.isin(track.cell_keys, keys)
+        p, s, k = thin_by_cell(
+            np.concatenate([track.cell_points[touched], points]),
+            np.concatenate([track.cell_sigma[touched], sigma]),
+            np.concatenate([track.cell_keys[touched], keys]),
+        )
+        track.cell_points = np.concatenate([track.cell_points[~touched], p])
+        track.cell_sigma = np.concatenate([track.cell_sigma[~touched], s])
+        track.cell_keys = np.concatenate([track.cell_keys[~touched], k])
+        track.dirty.update(int(key) for key in np.unique(keys))
+
+    def _refit_parts(self, track: _Track) -> None:
+        """The parts of a track no one circle models: each dirty cell's circle, then the neighbours' kept beside.
+
+        A neighbour's circle is kept when its centre is outside every own
+        part (the own points already cover that water) and it is part-sized
+        (:meth:`_part_sized`): the own points show that the obstacle is not
+        one round rock, so a neighbour's one big circle of it is the very
+        circle that closed the gap.  Heard circles are not averaged with the
+        parts: a part is where own points are.
+        """
+        c = self.config
+        k = c.inflation_sigmas
+        for key in sorted(track.dirty):
+            inside = track.cell_keys == key
+            track.own_parts[key] = part_circles(track.cell_points[inside], track.cell_sigma[inside], k)
+        track.dirty.clear()
+        own = [keep for _, (_, keep) in sorted(track.own_parts.items())]
+        heard = [
+            EnclosingCircle(r.center_ne_m, r.radius_m)
+            for _, r in sorted(track.heard.items())
+            if self._part_sized(r) and not any(p.contains(np.array(r.center_ne_m))[0] for p in own)
+        ]
+        track.parts = (*own, *heard)
 
     def _refit(self, track: _Track, own_unchanged: bool = False) -> None:
         """The own points' circle (fitted or enclosing), then the keep-clear circle fused with the neighbours'.
@@ -659,11 +934,24 @@ class ObstacleMap:
         if track.own_points.shape[0]:
             if not (own_unchanged and track.own_circle is not None):
                 track.own_circle, track.fitted = own_circle(track.own_points, c)
+                track.round = one_round_obstacle(track.own_points, track.own_circle, track.fitted, c)
             track.sigma_m = float(track.own_sigma.max())
         else:
-            track.own_circle, track.fitted = None, False
+            track.own_circle, track.fitted, track.round = None, False, True
             track.sigma_m = c.neighbour_sigma_m
         own = track.own_circle
+        if own is not None and not track.round:
+            # Not one round rock: its parts for the controller; the own enclosing circle only describes it.
+            self._refit_parts(track)
+            track.keep = holding_points(
+                EnclosingCircle(own.center_ne_m, keep_clear_radius_m(own.radius_m, track.sigma_m, k)),
+                track.own_points,
+                track.own_sigma,
+                k,
+            )
+            track.circle = own
+            return
+        track.parts = ()
         estimates: list[EnclosingCircle] = []
         weights: list[float] = []
         if own is not None:
@@ -672,20 +960,55 @@ class ObstacleMap:
         by_sender: dict[int, list[ObstacleSighting]] = {}
         for (sender, _), report in sorted(track.heard.items()):
             by_sender.setdefault(sender, []).append(report)
-        for reports in by_sender.values():
+        heard_parts: list[EnclosingCircle] = []
+        n = c.neighbour_perimeter_points
+        for all_reports in by_sender.values():
+            small = [r for r in all_reports if self._part_sized(r)]
+            reports = all_reports
+            if len(small) >= 2:
+                # That sender's parts of a wall: circles of their own, never joined (their enclosing circle is
+                # the wall's one circle again) nor averaged with this vehicle's circle.
+                heard_parts += [EnclosingCircle(r.center_ne_m, r.radius_m) for r in small]
+                reports = [r for r in all_reports if not self._part_sized(r)]
+            if not reports:
+                continue
             if len(reports) == 1:
                 estimates.append(EnclosingCircle(reports[0].center_ne_m, reports[0].radius_m))
             else:
-                n = c.neighbour_perimeter_points
-                parts = [_perimeter(r.center_ne_m, r.radius_m, n) for r in reports]
-                estimates.append(smallest_enclosing_circle(np.concatenate(parts)))
+                perimeters = [_perimeter(r.center_ne_m, r.radius_m, n) for r in reports]
+                estimates.append(smallest_enclosing_circle(np.concatenate(perimeters)))
             weights.append(max(max(r.confidence for r in reports), c.min_report_weight))
+        if not estimates:
+            # Heard of only, as a neighbour's parts: described by their enclosing circle, kept clear of as parts.
+            outline = np.concatenate([_perimeter(h.center_ne_m, h.radius_m, n) for h in heard_parts])
+            track.keep = smallest_enclosing_circle(outline)
+            track.circle = EnclosingCircle(track.keep.center_ne_m, max(track.keep.radius_m - k * track.sigma_m, 0.0))
+            track.parts = tuple(heard_parts)
+            return
         fused = estimates[0] if len(estimates) == 1 else fuse_circles(estimates, weights)
         track.keep = holding_points(fused, track.own_points, track.own_sigma, k)
         track.circle = EnclosingCircle(track.keep.center_ne_m, max(track.keep.radius_m - k * track.sigma_m, 0.0))
+        beside = [h for h in heard_parts if not track.keep.contains(np.array(h.center_ne_m))[0]]
+        track.parts = (track.keep, *beside) if beside else ()
 
-    def _keep_clear(self, track: _Track) -> EnclosingCircle:
-        return track.keep
+    def _part_sized(self, report: ObstacleSighting) -> bool:
+        """A neighbour's report no larger than a part can be: ``2 R_part``.
+
+        A part's keep-clear radius is at most ``R_part + k sigma``; twice the
+        bound takes sigma up to ``R_part / k`` (2 m: paper-fig6's worst
+        navigation reached 2.3 m, the generated scenarios' under 1 m).  A rock
+        that small heard as several reports is kept clear of as those circles
+        rather than their enclosing one, which for a rock that small is
+        little different.
+        """
+        return report.radius_m <= 2.0 * self.config.part_max_radius_m
+
+    def _keep_clear(self, track: _Track) -> tuple[EnclosingCircle, ...]:
+        """What the controller gets for the track: its parts, or its one keep-clear circle."""
+        return track.parts or (track.keep,)
+
+    def _moved_any(self, a: tuple[EnclosingCircle, ...], b: tuple[EnclosingCircle, ...]) -> bool:
+        return len(a) != len(b) or any(self._moved(x, y) for x, y in zip(a, b, strict=True))
 
     def _moved(self, a: EnclosingCircle, b: EnclosingCircle) -> bool:
         shift = math.hypot(a.center_ne_m[0] - b.center_ne_m[0], a.center_ne_m[1] - b.center_ne_m[1])
@@ -701,7 +1024,7 @@ class ObstacleMap:
             if track is None:
                 continue
             keep = self._keep_clear(track)
-            if track.versioned is None or self._moved(track.versioned, keep):
+            if track.versioned is None or self._moved_any(track.versioned, keep):
                 track.versioned = keep
                 significant = True
         if significant:
@@ -725,7 +1048,7 @@ class ObstacleMap:
             center_ne_m=t.circle.center_ne_m,
             radius_m=t.circle.radius_m,
             sigma_m=t.sigma_m,
-            keep_clear_radius_m=self._keep_clear(t).radius_m,
+            keep_clear_radius_m=t.keep.radius_m,
             confidence=conf,
             sightings=t.sightings,
             first_seen_t_s=t.first_seen_t_s,
@@ -733,7 +1056,26 @@ class ObstacleMap:
             own=t.own_points.shape[0] > 0,
             heard_from=tuple(sorted({sender for sender, _ in t.heard})),
             fitted=t.fitted,
+            parts=t.parts,
         )
+
+
+def _along_the_obstacle(track: _Track) -> list[tuple[int, EnclosingCircle]]:
+    """The own parts' (cell, keep-clear circle), in order along the own points' principal axis.
+
+    Shared in this order, a wall's parts reach a receiver each next to the
+    last, so each overlaps one heard already and joins its obstacle there.
+    """
+    d = track.own_points - track.own_points.mean(axis=0)
+    axis = np.linalg.svd(d, full_matrices=False)[2][0] if d.shape[0] >= 2 else np.array([1.0, 0.0])
+    items = sorted(track.own_parts.items())
+    along = [float(np.dot(keep.center_ne_m, axis)) for _, (_, keep) in items]
+    return [(key, keep) for _, (key, (_, keep)) in sorted(zip(along, items, strict=True), key=lambda z: z[0])]
+
+
+def _distance_to(circle: EnclosingCircle, other: EnclosingCircle | None) -> float:
+    """Distance between two circles' centres; 0 when there is no other."""
+    return 0.0 if other is None else math.dist(circle.center_ne_m, other.center_ne_m)
 
 
 def _distance_to_hull(points: FloatArray, hull: FloatArray) -> float:
