@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from autonomy.control.path import Path
 from autonomy.control.types import LegReference
+from autonomy.obstacles.points import WorldPoints
 from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
 from bridge.acoustic.messages import ObstacleMessage
@@ -55,3 +58,25 @@ def test_in_c_the_detour_field_leaves_out_the_passages_sides() -> None:
     estimate = Estimate(t_s=125.0, x_m=290.0, y_m=5.0, psi_rad=0.0, u_mps=1.5, v_mps=0.0, r_radps=0.0)
     leg = LegReference(start_ne_m=(290.0, 5.0), end_ne_m=(400.0, 5.0), along_m=0.0, t_s=125.0, speed_mps=1.5)
     assert avoid.field(estimate, leg, 125.0) is None
+
+
+def a_wall_seen(avoid: Avoidance) -> None:
+    """Feed the map a 60 m wall's face (north = 100), as one sweep, for its next tick."""
+    east = np.linspace(-30.0, 30.0, 300)
+    points = np.column_stack((np.full(east.size, 100.0), east))
+    avoid.map.add_points(WorldPoints(np.zeros(east.size), points, np.full(east.size, 0.3)))
+
+
+def test_a_walls_parts_go_to_the_link_one_at_a_time_and_only_when_no_obstacle_waits() -> None:
+    avoid = Avoidance(1, AvoidanceConfig(safety_m=4.7))
+    a_wall_seen(avoid)
+    first = avoid.tick(1.0)
+    parts = len(avoid.obstacles)
+    assert parts > 5 and len(first) == 1
+    assert avoid.tick(2.0, obstacle_waiting=True) == []
+    sent = [first, *(avoid.tick(float(t)) for t in range(3, 3 + 2 * parts))]
+    # One OBSTACLE fits a frame beside a NAV: never two from one tick; every part once, then quiet.
+    assert max(len(m) for m in sent) == 1
+    assert len({m[0].obstacle_id for m in sent if m}) == parts == sum(len(m) for m in sent)
+    # The stalest is sent again after share_every_s.
+    assert len(avoid.tick(3.0 + 60.0)) == 1

@@ -9,6 +9,12 @@ DESIGN 5.7 in the loop's terms:
   ``reshare_change_m`` (either way: a first look's circle is often too big,
   and a neighbour must not keep it) or its confidence rose by
   ``reshare_confidence``, and otherwise at most every ``share_every_s``;
+  a wall or non-convex rock is shared as its parts (map.py), one OBSTACLE
+  per part, but one at a time: a part goes only when no other OBSTACLE
+  waits for the link (beside a NAV a frame holds one OBSTACLE when
+  authenticated, two when not; more displace the NAV, which the queue ranks
+  last), new and changed parts first, then the stalest every
+  ``share_every_s``;
 - in A, an obstacle not yet decided on that lies ahead of the formation and
   within reach of it raises OBSTACLE_IN_RANGE;
 - in B, after ``characterise_s`` of sweeping in the transversal line, the
@@ -76,6 +82,8 @@ class Avoidance:
         self.map = ObstacleMap(ObstacleMapConfig(safety_m=config.safety_m))
         self._decided: set[int] = set()
         self._shared: dict[int, ObstacleSighting] = {}  # own obstacle id (mod 64) -> what was last sent
+        self._parts_sent: dict[int, ObstacleSighting] = {}  # a part's id (mod 64) -> what was last sent
+        self._parts_due: dict[int, ObstacleSighting] = {}  # parts new or changed, not yet sent, oldest first
         self._characterising_since: float | None = None
         self._thin: Passage | None = None
         self._passed: list[tuple[float, float]] = []  # gates of thin passages flown, held by the shift
@@ -104,8 +112,12 @@ class Avoidance:
             )
         )
 
-    def tick(self, t_s: float) -> list[ObstacleMessage]:
-        """Fold this tick's pings into the map; the OBSTACLE messages to send."""
+    def tick(self, t_s: float, obstacle_waiting: bool = False) -> list[ObstacleMessage]:
+        """Fold this tick's pings into the map; the OBSTACLE messages to send.
+
+        ``obstacle_waiting``: an OBSTACLE is still queued for the link (the
+        modem's queue); then no part is added to it.
+        """
         self.map.tick(t_s)
         out = []
         cfg = self.config
@@ -113,16 +125,30 @@ class Avoidance:
             last = self._shared.get(s.obstacle_id)
             if last is None or t_s - last.t_s >= cfg.share_every_s or _changed(last, s, cfg):
                 self._shared[s.obstacle_id] = s
-                out.append(
-                    ObstacleMessage(
-                        s.center_ne_m[0],
-                        s.center_ne_m[1],
-                        min(s.radius_m, 500.0),
-                        min(s.confidence, 1.0),
-                        obstacle_id=s.obstacle_id,
-                    )
-                )
+                out.append(_message(s))
+        for s in self.map.parts_to_share(self.id, t_s):
+            last = self._parts_sent.get(s.obstacle_id)
+            if last is None or _changed(last, s, cfg):
+                self._parts_due.pop(s.obstacle_id, None)
+                self._parts_due[s.obstacle_id] = s
+        part = None if out or obstacle_waiting else self._next_part(t_s)
+        if part is not None:
+            self._parts_sent[part.obstacle_id] = part
+            out.append(_message(part))
         return out
+
+    def _next_part(self, t_s: float) -> ObstacleSighting | None:
+        """The part to send now: the oldest due, else the stalest sent ``share_every_s`` ago or more."""
+        if self._parts_due:
+            wire_id = next(iter(self._parts_due))
+            s = self._parts_due.pop(wire_id)
+            return ObstacleSighting(t_s, s.sender_id, s.center_ne_m, s.radius_m, s.confidence, s.obstacle_id)
+        stalest = min(self._parts_sent.values(), key=lambda s: s.t_s, default=None)
+        if stalest is None or t_s - stalest.t_s < self.config.share_every_s:
+            return None
+        return ObstacleSighting(
+            t_s, stalest.sender_id, stalest.center_ne_m, stalest.radius_m, stalest.confidence, stalest.obstacle_id
+        )
 
     @property
     def obstacles(self) -> tuple[CircleObstacle, ...]:
@@ -169,13 +195,14 @@ class Avoidance:
         for record in self.map.records():
             if record.obstacle_id in self._decided:
                 continue
-            dn, de = record.center_ne_m[0] - point_ne_m[0], record.center_ne_m[1] - point_ne_m[1]
-            along, cross = dn * c + de * s, -dn * s + de * c
-            reach = record.keep_clear_radius_m + self.config.safety_m
-            if -reach < along < self.config.range_m + reach and abs(cross) - reach < half_width_m + (
-                self.config.lateral_reach_m
-            ):
-                return True
+            for circle in record.keep_clear_circles:
+                dn, de = circle.center_ne_m[0] - point_ne_m[0], circle.center_ne_m[1] - point_ne_m[1]
+                along, cross = dn * c + de * s, -dn * s + de * c
+                reach = circle.radius_m + self.config.safety_m
+                if -reach < along < self.config.range_m + reach and abs(cross) - reach < half_width_m + (
+                    self.config.lateral_reach_m
+                ):
+                    return True
         return False
 
     def _passages(
@@ -264,18 +291,26 @@ class Avoidance:
         key = tuple(sorted((round(o.center_ne_m[0]), round(o.center_ne_m[1]), round(o.radius_m)) for o in blockers))
         stale = key != self._field_key and t_s - self._field_t >= self.config.field_every_s
         if self._field is None or stale:
-            # Every obstacle near the blockers takes part, so the detour round one does not run into the next.
-            near = tuple(
-                o
-                for o in self.obstacles
-                if any(
+            # Every obstacle near the blockers takes part, so the detour round one does not run into the next,
+            # and all of it: of a wall's parts only those near, the field would lead round them into the rest.
+            close = [
+                any(
                     math.dist(o.center_ne_m, b.center_ne_m) < o.radius_m + b.radius_m + 4 * self.config.safety_m + 30.0
                     for b in blockers
                 )
-            )
+                for o in self.obstacles
+            ]
+            ids = {o.obstacle_id for o, c in zip(self.obstacles, close, strict=True) if c} - {None}
+            near = tuple(o for o, c in zip(self.obstacles, close, strict=True) if c or o.obstacle_id in ids)
             self._field = detour_field(leg, near)
             self._field_key, self._field_t = key, t_s
         return self._field
+
+
+def _message(s: ObstacleSighting) -> ObstacleMessage:
+    return ObstacleMessage(
+        s.center_ne_m[0], s.center_ne_m[1], min(s.radius_m, 500.0), min(s.confidence, 1.0), obstacle_id=s.obstacle_id
+    )
 
 
 def _changed(last: ObstacleSighting, now: ObstacleSighting, config: AvoidanceConfig) -> bool:

@@ -332,7 +332,7 @@ class VehicleLoop:
         )
         self._take_acoustic(t_s)
         self._close_up(t_s)
-        for message in self.avoid.tick(t_s):
+        for message in self.avoid.tick(t_s, obstacle_waiting=self.modem.waiting(ObstacleMessage) > 0):
             self.modem.send(message)
         if self.log is not None and self.avoid.map.version != self._logged_map_version:
             self._logged_map_version = self.avoid.map.version

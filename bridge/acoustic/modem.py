@@ -74,6 +74,10 @@ class AcousticModem:
             self.counters[f"drop.{event.value}"] += 1
         return True
 
+    def waiting(self, kind: type[AcousticMessage]) -> int:
+        """How many messages of this type wait in the queue for a slot."""
+        return sum(isinstance(m, kind) for m in self.queue.pending())
+
     def slot_open(self, t_s: float) -> bool:
         """Whether :meth:`tick` at ``t_s`` may transmit: inside this vehicle's slot, nothing sent in it yet.
 
