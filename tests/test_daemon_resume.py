@@ -34,6 +34,7 @@ from autonomy.daemon.state import MissionSnapshot
 from autonomy.formation import Pattern
 from autonomy.lookup.tables import LookupTables
 from autonomy.obstacles.map import MappedObstacle
+from autonomy.obstacles.welzl import EnclosingCircle
 from autonomy.vehicle import VehicleLoop
 from autonomy.vehicle.failsafe import inside_polygon
 from bridge.acoustic.codec import FrameCodec
@@ -108,6 +109,16 @@ def test_a_snapshot_of_a_resumed_loop_is_the_snapshot_it_resumed_from(new_loop: 
     (o,) = again.obstacles
     assert o.center_ne_m == pytest.approx((150.0, -8.0), abs=0.5)
     assert o.keep_clear_radius_m == pytest.approx(19.0, abs=1.5)
+
+
+def test_a_resumed_loop_keeps_a_walls_parts_as_parts(new_loop: Callable[[], VehicleLoop]) -> None:
+    parts = tuple(EnclosingCircle((300.0, e), 4.5) for e in (-11.0, -5.5, 0.0, 5.5, 11.0))
+    wall = dataclasses.replace(_obstacle(4, (300.0, 0.0), 13.5), fitted=False, parts=parts)
+    loop = new_loop()
+    resume_loop(loop, _snapshot(obstacles=(_obstacle(1, (150.0, -8.0), 18.0), wall)), 300.0, None)
+    circles = loop.avoid.obstacles
+    # The rock as it was, and the wall as its five parts, not their 16 m enclosing circle.
+    assert len(circles) == 6 and max(o.radius_m for o in circles if o.center_ne_m[0] == 300.0) == 4.5
 
 
 def test_a_resumed_loop_keeps_the_operators_and_the_lost_links_holds_apart(

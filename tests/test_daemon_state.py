@@ -19,6 +19,7 @@ from autonomy.daemon.state import (
     snapshot_record,
 )
 from autonomy.obstacles.map import MappedObstacle
+from autonomy.obstacles.welzl import EnclosingCircle
 from bridge.acoustic.messages import FormationPattern
 from bridge.errors import ConfigError, InputError
 from bridge.records import MissionMode
@@ -71,6 +72,18 @@ def test_a_snapshot_round_trips_exactly(tmp_path: Path) -> None:
     assert save_snapshot(tmp_path, SNAP)
     assert load_snapshot(tmp_path) == SNAP
     assert load_snapshot(tmp_path, vehicle_id=1) == SNAP
+
+
+def test_a_walls_parts_round_trip(tmp_path: Path) -> None:
+    wall = dataclasses.replace(
+        ROCK,
+        obstacle_id=4,
+        fitted=False,
+        parts=(EnclosingCircle((300.0, 5.0), 4.6), EnclosingCircle((300.0, 10.5), 4.1)),
+    )
+    snap = dataclasses.replace(SNAP, obstacles=(ROCK, wall))
+    assert save_snapshot(tmp_path, snap)
+    assert load_snapshot(tmp_path) == snap
 
 
 def test_a_snapshot_round_trips_both_holds(tmp_path: Path) -> None:

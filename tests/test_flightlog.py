@@ -369,3 +369,8 @@ def test_a_killed_writer_loses_at_most_about_a_second(tmp_path: Path) -> None:
     assert result.truncated
     assert result.recovered_until_s is not None and result.messages_recovered > 0
     assert result.lost_s <= 1.25  # the open chunk (1 s of log) and the step being written
+
+
+def test_a_walls_parts_read_back_with_their_obstacles_id() -> None:
+    parts = [CircleObstacle((100.0, e), 4.2, 4.7, obstacle_id=7) for e in (0.0, 5.7, 11.3)]
+    assert T.obstacles_from_payload(T.obstacles_payload(1.0, [*parts, OBSTACLE])) == [*parts, OBSTACLE]

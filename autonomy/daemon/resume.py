@@ -35,6 +35,7 @@ or surface as the mode needs).
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass
@@ -155,17 +156,21 @@ def resume_loop(loop: VehicleLoop, snap: MissionSnapshot, t_s: float, estimate: 
     """
     loop.mission = _mission_of(loop, snap, t_s)
     loop.formation = _formation(loop, snap.pattern, t_s)
+    # Each circle as its own sighting: a wall's parts under ids of their own (64 on, beside the obstacles'
+    # ids modulo 64), so they stay parts here and are not joined into the wall's one circle again.
+    part_ids = itertools.count(64)
     for o in snap.obstacles:
-        loop.avoid.map.add_sighting(
-            ObstacleSighting(
-                min(o.last_seen_t_s, t_s),
-                loop.id,
-                o.center_ne_m,
-                o.keep_clear_radius_m,
-                min(max(o.confidence, 0.0), 1.0),
-                obstacle_id=o.obstacle_id % 64,
+        for n, circle in enumerate(o.keep_clear_circles):
+            loop.avoid.map.add_sighting(
+                ObstacleSighting(
+                    min(o.last_seen_t_s, t_s),
+                    loop.id,
+                    circle.center_ne_m,
+                    circle.radius_m,
+                    min(max(o.confidence, 0.0), 1.0),
+                    obstacle_id=o.obstacle_id % 64 if n == 0 else next(part_ids),
+                )
             )
-        )
     # The mission time limit counts from the first start, not from each restart.
     loop.resume(t_s, loop.mission, snap.progress_m, snap.leg_index, snap.surfacings, mission_start_s=snap.started_t_s)
     if estimate is not None:

@@ -261,6 +261,7 @@ def _obstacle_record(o: MappedObstacle) -> dict[str, Any]:
     record = {name: getattr(o, name) for name in _OBSTACLE_FIELDS}
     record["center_ne_m"] = [float(c) for c in o.center_ne_m]
     record["heard_from"] = [int(i) for i in o.heard_from]
+    record["parts"] = [{"center_ne_m": [float(c) for c in p.center_ne_m], "radius_m": p.radius_m} for p in o.parts]
     return record
 
 

@@ -287,7 +287,8 @@ def obstacles_payload(
     """foxglove.SceneUpdate replacing all obstacles with these, each a cylinder of its radius.
 
     The metadata carries what the drawing cannot (NE centre, radius, d_s,
-    confidence), so a reader gets the circles back without undoing the frame.
+    confidence, the obstacle id shared by a wall's parts), so a reader gets
+    the circles back without undoing the frame.
     """
     if confidences is not None and len(confidences) != len(obstacles):
         raise InputError(f"obstacles: {len(obstacles)} obstacles but {len(confidences)} confidences")
@@ -300,6 +301,8 @@ def obstacles_payload(
             "radius_m": o.radius_m,
             "safety_m": o.safety_m,
         }
+        if o.obstacle_id is not None:
+            meta["obstacle_id"] = o.obstacle_id
         if confidences is not None:
             meta["confidence"] = confidences[i]
         entities.append(
@@ -331,7 +334,8 @@ def obstacles_from_payload(payload: Mapping[str, Any]) -> list[CircleObstacle]:
         meta = {kv["key"]: float(kv["value"]) for kv in e.get("metadata", [])}
         if {"center_n_m", "center_e_m", "radius_m"} <= meta.keys():
             c = (meta["center_n_m"], meta["center_e_m"])
-            out.append(CircleObstacle(c, meta["radius_m"], meta.get("safety_m", 0.0)))
+            oid = None if "obstacle_id" not in meta else int(meta["obstacle_id"])
+            out.append(CircleObstacle(c, meta["radius_m"], meta.get("safety_m", 0.0), oid))
     return out
 
 
