@@ -140,3 +140,15 @@ def test_a_passed_gate_is_held_for_the_restored_pattern() -> None:
     assert free is not None and held is not None
     assert abs(free.at(350.0)) > 30.0
     assert held.at(350.0) == pytest.approx(7.5, abs=0.6)
+
+
+def test_the_shift_round_a_wall_of_parts_ramps_all_the_way_instead_of_jumping() -> None:
+    # blocked_gap-101's kind: a wall of 4 m parts across the path, its near end 35 m to starboard.
+    wall = [CircleObstacle((150.0, e), 4.0, 3.5, obstacle_id=1) for e in np.arange(-60.0, 36.0, 5.6)]
+    shift = lateral_shift(LINE, wall, 0.0, margin_m=2.0, slack_m=0.0)
+    assert shift is not None
+    # Abeam the wall: past its starboard end, 35.2 + 4 + 3.5 + 1 = 43.7 m.
+    assert shift.at(150.0) == pytest.approx(43.7, abs=0.5)
+    grid = np.arange(0.0, 300.0, 1.0)
+    steps = np.abs(np.diff([shift.at(float(s)) for s in grid]))
+    assert steps.max() <= 0.5 + 1e-9, f"a jump of {steps.max():.1f} m across in 1 m along"

@@ -242,4 +242,35 @@ def lateral_shift(
             need[i] = nearest_free_m(lo[i], hi[i], slack_m)
     if not np.any(need):
         return None
+    sigma, need = _ramp_room(sigma, need, float(np.abs(need).max()) / max_slope, lead, step_m, along, reach, path)
     return LateralShift(sigma, spread_shift(sigma, need, max_slope))
+
+
+def _ramp_room(
+    sigma: FloatArray,
+    need: FloatArray,
+    ramp_m: float,
+    lead_m: float,
+    step_m: float,
+    along_m: FloatArray,
+    reach_m: float,
+    path: Path,
+) -> tuple[FloatArray, FloatArray]:
+    """The grid padded with needless points until the largest need's ramp fits in it, on the same step.
+
+    The grid's lead was the widest circle's reach over the slope: the most a
+    shift round one circle can need.  A wall's parts are circles of 4 m, but
+    the shift round the wall is the distance to its end, 55 m on
+    blocked_gap-101: its ramp (110 m at 0.5) stopped at the grid's edge, 22 m
+    out, and the slots jumped sideways onto it there.
+    """
+    if ramp_m <= lead_m:
+        return sigma, need
+    lo_m = max(-ramp_m, float(along_m.min()) - reach_m - ramp_m)
+    hi_m = min(path.length_m + ramp_m, float(along_m.max()) + reach_m + ramp_m)
+    before = max(0, math.ceil((float(sigma[0]) - lo_m) / step_m))
+    after = max(0, math.ceil((hi_m - float(sigma[-1])) / step_m))
+    padded = np.concatenate(
+        [sigma[0] - step_m * np.arange(before, 0, -1), sigma, sigma[-1] + step_m * np.arange(1, after + 1)]
+    )
+    return padded, np.concatenate([np.zeros(before), need, np.zeros(after)])
