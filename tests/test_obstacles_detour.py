@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from autonomy.control.types import LegReference
 from autonomy.obstacles.detour import blocking_obstacles, detour_field, leg_blocked
 from autonomy.records import CircleObstacle, Estimate
@@ -44,3 +46,13 @@ def test_the_detour_field_is_cheaper_past_the_obstacle_than_before_it() -> None:
     # round the short side (to starboard, east of the obstacle) costs less than round the long side
     starboard, port = field.time_s([[100.0, 20.0], [100.0, -35.0]])
     assert starboard < port
+
+
+def test_the_field_round_a_long_oblique_wall_reaches_its_goal_past_the_walls_far_end() -> None:
+    # 500 m of 4 m parts at 45 deg across the leg: the goal past the far end, 190 m along from the parts'
+    # mean, was beyond the 300 m square about it, and the marcher refused it ("covers no node").
+    s = np.arange(-250.0, 250.1, 5.6)
+    wall = tuple(CircleObstacle((100.0 + 0.7071 * d, 0.7071 * d), 4.0, 4.0, obstacle_id=1) for d in s)
+    field = detour_field(LEG, wall)
+    assert field is not None
+    assert np.isfinite(field.time_s([[40.0, 0.0]])).all()

@@ -14,10 +14,19 @@ import numpy as np
 
 from autonomy.control.cost import obstacle_clearance_m
 from autonomy.control.types import LegReference
-from autonomy.lookup.obstacle_field import FieldWindow, GoalSegment, TravelTimeField, travel_time_field
+from autonomy.lookup.obstacle_field import (
+    FieldWindow,
+    GoalSegment,
+    ObstacleFieldError,
+    TravelTimeField,
+    travel_time_field,
+)
 from autonomy.records import CircleObstacle, Estimate
 
 __all__ = ["blocking_obstacles", "detour_field", "leg_blocked"]
+
+_PAD_M = 50.0
+"""Room about the obstacles and the goal in the detour field's window: the look-ahead (40 m) and some."""
 
 
 def _segment_blockers(
@@ -58,8 +67,15 @@ def detour_field(
     """The fast-marching field round the obstacles on a leg, to the leg beyond the farthest of them.
 
     The goal is a 40 m stretch of the leg 5 m past the last obstacle's
-    keep-clear circle; the window is ``window_m`` square about the obstacles,
-    at 1 m.  None without obstacles.
+    keep-clear circle; the window, at 1 m, is ``window_m`` square about the
+    obstacles' mean centre while it holds their discs (R + d_s) and the goal
+    with :data:`_PAD_M` to spare (the vehicle is within the leg's look-ahead
+    of a blocker), else that bounding box, ``window_m`` at least.  A wall taken
+    whole (a long wall's parts, oblique to the leg) put its goal past the
+    square's edge, and the marcher refused a goal that covers no node.  None
+    without obstacles, or when the marcher refuses the goal all the same (a
+    goal inside obstacles): the controller keeps its own obstacle
+    constraints, and the control path never raises.
     """
     if not obstacles:
         return None
@@ -79,6 +95,18 @@ def detour_field(
         (leg.start_ne_m[0] + a1 * c, leg.start_ne_m[1] + a1 * s),
         3.0,
     )
-    mid = np.mean([o.center_ne_m for o in obstacles], axis=0)
-    window = FieldWindow((float(mid[0] - window_m / 2), float(mid[1] - window_m / 2)), (window_m, window_m), 1.0)
-    return travel_time_field([(o.center_ne_m, o.radius_m) for o in obstacles], obstacles[0].safety_m, goal, window)
+    centres = np.array([o.center_ne_m for o in obstacles], dtype=np.float64)
+    reach = np.array([o.radius_m + o.safety_m for o in obstacles], dtype=np.float64)[:, None]
+    ends = np.array([goal.a_ne_m, goal.b_ne_m], dtype=np.float64)
+    lo = np.minimum((centres - reach).min(axis=0), ends.min(axis=0)) - _PAD_M
+    hi = np.maximum((centres + reach).max(axis=0), ends.max(axis=0)) + _PAD_M
+    corner = centres.mean(axis=0) - 0.5 * window_m
+    size = np.full(2, window_m)
+    if np.any(lo < corner) or np.any(hi > corner + size):
+        size = np.maximum(hi - lo, window_m)
+        corner = 0.5 * (lo + hi) - 0.5 * size
+    window = FieldWindow((float(corner[0]), float(corner[1])), (float(size[0]), float(size[1])), 1.0)
+    try:
+        return travel_time_field([(o.center_ne_m, o.radius_m) for o in obstacles], obstacles[0].safety_m, goal, window)
+    except ObstacleFieldError:
+        return None
