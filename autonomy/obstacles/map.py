@@ -168,9 +168,9 @@ class ObstacleMapConfig:
             rough or angular face): the enclosing circle is kept.
         part_max_radius_m: the largest circle an obstacle that is not one
             round rock (a wall, a non-convex rock: see :func:`one_round_obstacle`)
-            is covered by; its parts are the circles of its own points in the
-            cells of a world grid of side ``sqrt(2)`` times this (see
-            :func:`part_circles`).  Why 4 m: a part claims at most its radius
+            is covered by, once its one circle is over twice this; its parts
+            are the circles of its own points in the cells of a world grid of
+            side ``sqrt(2)`` times this (see :func:`part_circles`).  Why 4 m: a part claims at most its radius
             of water beyond the points it covers (across a wall's face), so a
             passage between a wall and the next obstacle closes by at most
             that on the wall's side; the narrowest passage worth telling apart
@@ -405,7 +405,12 @@ def one_round_obstacle(
 
     * it is the fitted circle: the points lie on an arc of a round rock
       (fit.py's guards and the plausibility bounds held);
-    * it is no larger than ``part_max_radius_m``: parts could not be smaller;
+    * it is no larger than twice ``part_max_radius_m``: at most two parts'
+      worth of water, and a first look of a few returns cannot yet tell a
+      wall's face from a rock's arc (on paper-fig6, first looks of 3 to 6
+      returns, 4.0 to 5.3 m, whose curvature is under the range noise, were
+      parts for a few ticks under a bound of one part, and that alone took
+      the fleet's cross-track RMS in A from 1.3 m to 4.8 m, seed 1);
     * a circle fits the points all the same (:func:`fit_circle` exists, RMS
       <= ``fit_max_rms_m``, radius <= ``fit_max_radius_m``) and only the
       coverage rule chose the enclosing circle: seen more than half round,
@@ -426,11 +431,11 @@ def one_round_obstacle(
     what tells them apart is that the arc's points lie on one circle, which
     is what the residual measures, against the range noise (fit.py's
     curvature guard) and against ``fit_max_rms_m``.  On paper-fig6 every
-    circle of every vehicle's map is fitted or is this third case (705 own
-    circles flown, the unfitted ones with RMS 0.09 to 0.29 m), so its rocks
-    stay one circle each.
+    circle of every vehicle's map is one of these three cases (825 own
+    circles flown: the unfitted ones over 8 m with RMS 0.09 to 0.29 m about
+    their best circle), so its rocks stay one circle each, as before.
     """
-    if fitted or circle.radius_m <= config.part_max_radius_m:
+    if fitted or circle.radius_m <= 2.0 * config.part_max_radius_m:
         return True
     fit = fit_circle(points_ne_m, noise_floor_m=config.range_std_m)
     return fit is not None and fit.radius_m <= config.fit_max_radius_m and fit.rms_residual_m <= config.fit_max_rms_m
