@@ -834,7 +834,7 @@ class ObstacleMap:
         """
         best: _Track | None = None
         best_d = math.inf
-        part = radius_m <= 2.0 * self.config.part_max_radius_m
+        part = self._part_sized(radius_m)
         for _, t in sorted(self._tracks.items()):
             for circle in t.parts or (t.keep,):
                 d = math.dist(center, circle.center_ne_m)
@@ -917,7 +917,7 @@ class ObstacleMap:
         heard = [
             EnclosingCircle(r.center_ne_m, r.radius_m)
             for _, r in sorted(track.heard.items())
-            if self._part_sized(r) and not any(p.contains(np.array(r.center_ne_m))[0] for p in own)
+            if self._part_sized(r.radius_m) and not any(p.contains(np.array(r.center_ne_m))[0] for p in own)
         ]
         track.parts = (*own, *heard)
 
@@ -968,13 +968,13 @@ class ObstacleMap:
         heard_parts: list[EnclosingCircle] = []
         n = c.neighbour_perimeter_points
         for all_reports in by_sender.values():
-            small = [r for r in all_reports if self._part_sized(r)]
+            small = [r for r in all_reports if self._part_sized(r.radius_m)]
             reports = all_reports
             if len(small) >= 2:
                 # That sender's parts of a wall: circles of their own, never joined (their enclosing circle is
                 # the wall's one circle again) nor averaged with this vehicle's circle.
                 heard_parts += [EnclosingCircle(r.center_ne_m, r.radius_m) for r in small]
-                reports = [r for r in all_reports if not self._part_sized(r)]
+                reports = [r for r in all_reports if not self._part_sized(r.radius_m)]
             if not reports:
                 continue
             if len(reports) == 1:
@@ -996,7 +996,7 @@ class ObstacleMap:
         beside = [h for h in heard_parts if not track.keep.contains(np.array(h.center_ne_m))[0]]
         track.parts = (track.keep, *beside) if beside else ()
 
-    def _part_sized(self, report: ObstacleSighting) -> bool:
+    def _part_sized(self, radius_m: float) -> bool:
         """A neighbour's report no larger than a part can be: ``2 R_part``.
 
         A part's keep-clear radius is at most ``R_part + k sigma``; twice the
@@ -1006,7 +1006,7 @@ class ObstacleMap:
         rather than their enclosing one, which for a rock that small is
         little different.
         """
-        return report.radius_m <= 2.0 * self.config.part_max_radius_m
+        return radius_m <= 2.0 * self.config.part_max_radius_m
 
     def _keep_clear(self, track: _Track) -> tuple[EnclosingCircle, ...]:
         """What the controller gets for the track: its parts, or its one keep-clear circle."""
