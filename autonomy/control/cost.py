@@ -39,7 +39,6 @@ __all__ = [
     "leg_situation",
     "leg_terminal_cost",
     "loiter_terminal_cost",
-    "min_separation_m",
     "near_field_weight",
     "neighbour_distances_m",
     "obstacle_clearance_m",
@@ -247,12 +246,6 @@ def neighbour_distances_m(path_ne_m: FloatArray, neighbours_ne_m: FloatArray) ->
     """
     diff = path_ne_m[None] - neighbours_ne_m[:, :, :, None]  # (N, S, 2, K)
     out: FloatArray = np.sqrt((diff * diff).sum(axis=2))
-    return out
-
-
-def min_separation_m(path_ne_m: FloatArray, neighbours_ne_m: FloatArray) -> FloatArray:
-    """Smallest distance (K,) to any neighbour at the samples (shapes as :func:`neighbour_distances_m`)."""
-    out: FloatArray = neighbour_distances_m(path_ne_m, neighbours_ne_m).min(axis=(0, 1))
     return out
 
 

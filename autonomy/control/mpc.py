@@ -220,7 +220,7 @@ class Constraints:
 
 @dataclass(frozen=True)
 class CandidateCosts:
-    """J (K,), its terms, feasibility (K,), the worst safety margin (K,) and what the tables served.
+    """J (K,), its terms, the constraints each candidate keeps and what the tables served.
 
     ``feasible`` is the full constraint set (nothing relaxed); ``constraints``
     what :func:`relax` gives way on when that is empty.
@@ -228,7 +228,6 @@ class CandidateCosts:
 
     J: NDArray[np.float64]
     terms: CostTerms
-    margin_m: NDArray[np.float64]
     constraints: Constraints
     cloud: BodyCloud
     start: Estimate
@@ -300,7 +299,7 @@ def evaluate_candidates(
     context: ControlContext = NO_CONTEXT,
     previous_rudder_rad: float | None = None,
 ) -> CandidateCosts:
-    """J, its terms, feasibility and safety margin of every candidate from ``est`` (pure in its inputs).
+    """J, its terms and the constraints of every candidate from ``est`` (pure in its inputs).
 
     ``current_ne_mps`` is the current the tables are drifted by (RAS-MPC: the
     estimate's; AS-MPC: none); ``previous_rudder_rad`` the command the change
@@ -357,7 +356,6 @@ def evaluate_candidates(
             config.change_weight,
         )
 
-    margin = np.full(K, np.inf)
     obstacle = separation = cohesion = zeros
     everywhere = np.ones(K, dtype=bool)
     clearance, safety, centers, radii = np.empty((0, K)), np.empty(0), np.empty((0, 2)), np.empty(0)
@@ -372,7 +370,6 @@ def evaluate_candidates(
         safety = np.array([o.safety_m for o in near])
         clearance = obstacle_clearance_m(costs_path, centers, radii)  # (M, K)
         obstacle = obstacle_penalty(clearance, safety, config.obstacle_margin_m, config.obstacle_weight)
-        margin = (clearance - safety[:, None]).min(axis=0)
         clearance_now = np.hypot(centers[:, 0] - est.x_m, centers[:, 1] - est.y_m) - radii  # (M,) at the start
     if context.neighbours:
         nb = np.stack([n.positions_ne_m for n in context.neighbours])  # (N, S, 2)
@@ -390,7 +387,6 @@ def evaluate_candidates(
         sep_hull = sep - config.separation_min_m
         here = np.hypot(nb[:, 0, 0] - est.x_m, nb[:, 0, 1] - est.y_m)  # (N,) now to each first prediction
         sep_now = float((here - required[:, 0]).min())
-        margin = np.minimum(margin, sep_margin)
         with_offset = [n for n in context.neighbours if n.desired_offset_ne_m is not None]
         if with_offset:
             nb_end = np.array([n.positions_ne_m[-1] for n in with_offset])
@@ -408,7 +404,6 @@ def evaluate_candidates(
     return CandidateCosts(
         J=J,
         terms=terms,
-        margin_m=margin,
         constraints=Constraints(
             clearance,
             safety,

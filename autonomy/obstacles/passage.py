@@ -202,6 +202,18 @@ def _point(value: tuple[float, float], what: str) -> FloatArray:
     return p
 
 
+def _segment(
+    start_ne_m: tuple[float, float], end_ne_m: tuple[float, float]
+) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+    """The path segment checked: its ends, its length (m, > 0) and its unit direction."""
+    p0 = _point(start_ne_m, "passage: start_ne_m")
+    p1 = _point(end_ne_m, "passage: end_ne_m")
+    length = float(np.hypot(*(p1 - p0)))
+    if length == 0.0:
+        raise InputError(f"passage: expected a path segment of non-zero length, got start = end = {start_ne_m!r}")
+    return p0, p1, length, (p1 - p0) / length
+
+
 def passage_between(
     o1: CircleObstacle,
     o2: CircleObstacle,
@@ -214,12 +226,7 @@ def passage_between(
     overlap it collapses to the point ``C1 + (R1 + g / 2) u`` (g the gap),
     the middle of the overlap.  Coincident centres take ``u`` across the path.
     """
-    p0 = _point(start_ne_m, "passage: start_ne_m")
-    p1 = _point(end_ne_m, "passage: end_ne_m")
-    length = float(np.hypot(*(p1 - p0)))
-    if length == 0.0:
-        raise InputError(f"passage: expected a path segment of non-zero length, got start = end = {start_ne_m!r}")
-    t = (p1 - p0) / length
+    p0, p1, length, t = _segment(start_ne_m, end_ne_m)
     c1 = _point(o1.center_ne_m, "passage: first obstacle's centre")
     c2 = _point(o2.center_ne_m, "passage: second obstacle's centre")
     r1, r2 = float(o1.radius_m), float(o2.radius_m)
@@ -324,12 +331,7 @@ def _candidate_pairs(
     k = len(obstacles)
     if k < 2:
         return []
-    p0 = _point(start_ne_m, "passage: start_ne_m")
-    p1 = _point(end_ne_m, "passage: end_ne_m")
-    length = float(np.hypot(*(p1 - p0)))
-    if length == 0.0:
-        raise InputError(f"passage: expected a path segment of non-zero length, got start = end = {start_ne_m!r}")
-    t = (p1 - p0) / length
+    p0, _, length, t = _segment(start_ne_m, end_ne_m)
     rel = np.array([o.center_ne_m for o in obstacles], dtype=np.float64) - p0
     along = rel @ t
     cross = rel[:, 1] * t[0] - rel[:, 0] * t[1]
