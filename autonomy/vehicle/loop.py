@@ -136,6 +136,8 @@ HOLD_SPEED_MPS = 0.3
 """Below this the slot reference counts as still."""
 HOLD_RADIUS_M = 5.0
 """Within this of a still slot (or past it) the vehicle coasts."""
+ARRIVAL_SLACK_M = 15.0
+"""At the path's end a vehicle whose position puts it within this of the last waypoint has arrived."""
 END_RUN_M = 40.0
 """How far past the last waypoint the virtual point runs before it stops."""
 END_DECELERATION_MPS2 = 0.03
@@ -225,6 +227,10 @@ class VehicleSetup:
     ``stall_progress_m`` for this long in LOITER, A, B or C with no operator's or lost link's hold on.
     Five minutes: a surfacing (down, fix, data, up) takes about two, an assembly one."""
     stall_progress_m: float = 5.0
+    arrival_wait_s: float = 120.0
+    """At the path's end, how long the fleet waits for a vehicle still short of it before D (the
+    surfacing) goes on without it, saying which; a vehicle is short while the progress its position
+    implies is more than ARRIVAL_SLACK_M short of the last waypoint."""
 
 
 @dataclass(frozen=True)
@@ -286,6 +292,8 @@ class VehicleLoop:
         self._last_fix_t: float | None = None
         self._progress_reports: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
+        self._end_wait_since: float | None = None
+        self._end_wait_over = False
         self._command = ActuatorCommand(0.0, 0.0, 0.0)
         # A coordinator's own share of its decision, held until the MODE frame has reached the fleet.
         self._held: list[Action] = []
@@ -573,7 +581,7 @@ class VehicleLoop:
                     now[0],
                 )
             )
-        if mode is MissionMode.A and self.progress.sigma_m >= self.path.length_m - 1e-6:
+        if mode is MissionMode.A and self.progress.sigma_m >= self.path.length_m - 1e-6 and self._arrived(t_s, est):
             events.append(MissionEvent.PATH_END)
         transmitted = self._surface_at is not None and t_s - self._surface_at >= self.setup.transmit_s
         if mode is MissionMode.D and transmitted and self._last_fix_t is not None:
@@ -801,6 +809,56 @@ class VehicleLoop:
     def _assembling(self) -> bool:
         """In the LOITER that assembles the formation at the start (not an operator's hold or a wait)."""
         return self.mode is MissionMode.LOITER and assembling(self.mission.automaton, self._context())
+
+    def _short_of_end_m(self, t_s: float, est: Estimate) -> dict[int, float]:
+        """How far short of the last waypoint (m) the vehicles are that are more than ARRIVAL_SLACK_M short.
+
+        Judged by the progress each one's position implies (this vehicle's estimate, a neighbour's last
+        NAV dead-reckoned along the path), every vehicle heard lately.
+        """
+        end = self.path.length_m - ARRIVAL_SLACK_M
+        live = self._live_ids(t_s)
+        short: dict[int, float] = {}
+        along = self.formation.offset_at(self.id, t_s)[0]
+        mine = measured_progress_m(self.path, est.x_m, est.y_m, along)
+        if mine < end:
+            short[self.id] = self.path.length_m - mine
+        for vid, r in self._neighbour_reports.items():
+            if vid == self.id or vid not in live or self.formation.index_of(vid) is None:
+                continue
+            theirs = measured_progress_m(self.path, *r.position_ne_m, self.formation.offset_at(vid, t_s)[0])
+            theirs += r.speed_mps * max(t_s - r.t_s, 0.0)
+            if theirs < end:
+                short[vid] = self.path.length_m - theirs
+        return short
+
+    def _arrived(self, t_s: float, est: Estimate) -> bool:
+        """Whether the fleet is at the path's end (PATH_END may be raised), or has waited long enough.
+
+        A formation that surfaced when its virtual point reached the end left a vehicle that had fallen
+        behind round a rock 50 m short, surfacing there (gen-paper-1006-short): the point is where the
+        fleet should be, not where it is.  So the end waits, up to ``arrival_wait_s``, and says so.
+        """
+        short = self._short_of_end_m(t_s, est)
+        if not short:
+            return True
+        if self._end_wait_since is None:
+            self._end_wait_since = t_s
+            if self.log is not None:
+                who = ", ".join(f"{vid} ({d:.0f} m short)" for vid, d in sorted(short.items()))
+                self.log.log_event(t_s, LogLevel.INFO, f"at the path's end: waiting for vehicle(s) {who}")
+        if t_s - self._end_wait_since < self.setup.arrival_wait_s:
+            return False
+        if self.log is not None and not self._end_wait_over:
+            who = ", ".join(str(vid) for vid in sorted(short))
+            self.log.log_event(
+                t_s,
+                LogLevel.WARNING,
+                f"at the path's end: vehicle(s) {who} not there after "
+                f"{self.setup.arrival_wait_s:.0f} s; the fleet goes on without them",
+            )
+        self._end_wait_over = True
+        return True
 
     def _slot(self, vehicle_id: int, t_s: float) -> SlotReference:
         """A vehicle's slot now, shifted round the mapped obstacles in the modes that follow the path."""

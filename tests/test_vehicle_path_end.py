@@ -1,0 +1,102 @@
+"""The path's end: the fleet surfaces when it is there, not when its virtual point is."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from autonomy.control.config import DEFAULT_SETTINGS
+from autonomy.daemon.config import load_daemon_config
+from autonomy.daemon.mission import load_mission
+from autonomy.formation import NeighbourReport, ProgressState
+from autonomy.lookup.tables import LookupTables
+from autonomy.mission.automaton import MissionState
+from autonomy.mission.coordinator import heard
+from autonomy.records import Estimate
+from autonomy.vehicle import VehicleLoop
+from autonomy.vehicle.loop import ARRIVAL_SLACK_M
+from bridge.acoustic.codec import FrameCodec
+from bridge.acoustic.mac import TdmaSchedule
+from bridge.acoustic.modem import AcousticModem
+from bridge.acoustic.transport import MemoryAcousticTransport
+from bridge.mavlink.board import MavlinkBoardWire
+from bridge.records import MissionMode
+from bridge.transport import memory_pair
+from vehicle_model import VehicleParams
+from vehicle_model.board import actuator_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tables() -> LookupTables:
+    return LookupTables.open(ROOT / "tables" / "remus100")
+
+
+@pytest.fixture
+def loop(tables: LookupTables, params: VehicleParams) -> VehicleLoop:
+    mission = load_mission(load_daemon_config(ROOT / "config" / "daemon" / "vehicle-2.toml"))
+    setup = mission.setup(2, (1, 2, 3), params, tables, DEFAULT_SETTINGS, 80.0)
+    setup = dataclasses.replace(setup, arrival_wait_s=100.0)
+    board = MavlinkBoardWire(memory_pair()[0], 2, actuator_limits(params.coefficients), lambda: 0.0)
+    schedule = TdmaSchedule.for_fleet((1, 2, 3), epoch_s=0.0)
+    out = VehicleLoop(setup, board, AcousticModem(2, MemoryAcousticTransport(2), schedule, FrameCodec(32)))
+    out.mission = dataclasses.replace(out.mission, automaton=MissionState(MissionMode.A))
+    return out
+
+
+def _on_slot(loop: VehicleLoop, vid: int, t_s: float, short_m: float = 0.0) -> tuple[float, float]:
+    """Where ``vid``'s slot puts it with the virtual point ``short_m`` short of the last waypoint."""
+    loop.progress = ProgressState(t_s, loop.path.length_m - short_m, 0.0)
+    point = loop._slot(vid, t_s).point_ne_m
+    loop.progress = ProgressState(t_s, loop.path.length_m, 0.0)
+    return point
+
+
+def _estimate(t_s: float, at: tuple[float, float]) -> Estimate:
+    return Estimate(t_s, at[0], at[1], 0.0, 1.5, 0.0, 0.0)
+
+
+def _hear(loop: VehicleLoop, vid: int, t_s: float, at: tuple[float, float], speed_mps: float = 0.0) -> None:
+    loop._neighbour_reports[vid] = NeighbourReport(vid, t_s, at, 0.0, speed_mps)
+    loop.mission = dataclasses.replace(loop.mission, coordinator=heard(loop.mission.coordinator, vid, t_s))
+
+
+def test_the_end_is_reached_when_every_vehicle_heard_is_there(loop: VehicleLoop) -> None:
+    for vid in (1, 3):
+        _hear(loop, vid, 0.0, _on_slot(loop, vid, 0.0))
+    assert loop._arrived(1.0, _estimate(1.0, _on_slot(loop, 2, 1.0)))
+
+
+def test_a_vehicle_short_of_the_end_holds_it_back(loop: VehicleLoop) -> None:
+    _hear(loop, 1, 0.0, _on_slot(loop, 1, 0.0))
+    _hear(loop, 3, 0.0, _on_slot(loop, 3, 0.0, short_m=3 * ARRIVAL_SLACK_M))
+    assert loop._short_of_end_m(1.0, _estimate(1.0, _on_slot(loop, 2, 1.0))).keys() == {3}
+    assert not loop._arrived(1.0, _estimate(1.0, _on_slot(loop, 2, 1.0)))
+
+
+def test_a_neighbour_closing_at_its_reported_speed_is_counted_where_it_will_be(loop: VehicleLoop) -> None:
+    _hear(loop, 1, 0.0, _on_slot(loop, 1, 0.0))
+    _hear(loop, 3, 0.0, _on_slot(loop, 3, 0.0, short_m=3 * ARRIVAL_SLACK_M), speed_mps=1.5)
+    assert loop._short_of_end_m(30.0, _estimate(30.0, _on_slot(loop, 2, 30.0))) == {}
+
+
+def test_this_vehicle_short_of_the_end_holds_it_back(loop: VehicleLoop) -> None:
+    assert loop._short_of_end_m(1.0, _estimate(1.0, _on_slot(loop, 2, 1.0, short_m=50.0))).keys() == {2}
+
+
+def test_a_vehicle_not_heard_lately_does_not_hold_the_end(loop: VehicleLoop) -> None:
+    _hear(loop, 3, 0.0, _on_slot(loop, 3, 0.0, short_m=100.0))
+    t = loop.mission.coordinator.config.liveness_timeout_s + 1.0
+    assert 3 not in loop._short_of_end_m(t, _estimate(t, _on_slot(loop, 2, t)))
+
+
+def test_the_fleet_goes_on_without_a_vehicle_that_is_not_there_after_the_wait(loop: VehicleLoop) -> None:
+    here = _on_slot(loop, 2, 0.0)
+    waits = []
+    for t in (0.0, 20.0, 40.0, 60.0, 80.0, 99.0, 100.0):
+        _hear(loop, 3, t, _on_slot(loop, 3, t, short_m=100.0))  # still heard, still stuck
+        waits.append(not loop._arrived(t, _estimate(t, here)))
+    assert waits == [True] * 6 + [False]
