@@ -10,7 +10,14 @@ import pytest
 from autonomy.bench.tables import SMALL_SPEC_FILE
 from autonomy.control import ControlContext, ControlStatus, LegReference, MpcConfig, RasMpc, Relaxation
 from autonomy.control.cost import coast_distance_m, coast_tail_ne_m, required_separation_m
-from autonomy.control.mpc import Constraints, evaluate_candidates, relax, safe_stop_margin_m
+from autonomy.control.mpc import (
+    RECOVERY_TOLERANCE_M,
+    Constraints,
+    evaluate_candidates,
+    relax,
+    safe_stop_end_margin_m,
+    safe_stop_margin_m,
+)
 from autonomy.lookup.tables import LookupTables, ensure_tables
 from autonomy.records import CircleObstacle, Estimate, NeighbourPrediction
 from autonomy.sim import coast
@@ -133,8 +140,23 @@ def test_inside_the_floor_a_safe_stop_takes_the_clearest_coast(tables: LookupTab
     assert d.status is ControlStatus.SAFE_STOP and d.relaxation is Relaxation.SAFE_STOP and d.n_feasible == 0
     costs = evaluate_candidates(tables, _est(), LEG, MpcConfig(), (0.0, 0.0), wall)
     k = tables.coefficients
-    margin = safe_stop_margin_m(costs, -k.X_uu / k.m_surge_kg, MpcConfig().safe_stop_tail_s)
-    assert margin[d.chosen_index] == margin.max()
+    drag, tail = -k.X_uu / k.m_surge_kg, MpcConfig().safe_stop_tail_s
+    margin = safe_stop_margin_m(costs, drag, tail)
+    end = safe_stop_end_margin_m(costs, drag, tail)
+    as_safe = margin >= margin.max() - RECOVERY_TOLERANCE_M
+    assert as_safe[d.chosen_index] and end[d.chosen_index] == end[as_safe].max()
+
+
+def test_inside_a_rock_a_safe_stop_ends_out_of_it_not_deeper_nor_through(tables: LookupTables) -> None:
+    rock = ControlContext((CircleObstacle((12.0, 3.0), 5.0, 4.0),))  # 1 m inside it, heading for its centre
+    d = RasMpc(tables).step(_est(), LEG, rock)
+    costs = evaluate_candidates(tables, _est(), LEG, MpcConfig(), (0.0, 0.0), rock)
+    k = tables.coefficients
+    drag, tail = -k.X_uu / k.m_surge_kg, MpcConfig().safe_stop_tail_s
+    margin = safe_stop_margin_m(costs, drag, tail)
+    start = -1.0 - 1.5  # clearance less the floor
+    assert safe_stop_end_margin_m(costs, drag, tail)[d.chosen_index] > start  # out, not deeper
+    assert margin[d.chosen_index] >= margin.max() - RECOVERY_TOLERANCE_M  # not through the middle
 
 
 def test_a_safe_stop_prices_the_current_setting_onto_the_rock(tables: LookupTables) -> None:

@@ -100,6 +100,7 @@ __all__ = [
     "Timer",
     "evaluate_candidates",
     "relax",
+    "safe_stop_end_margin_m",
     "safe_stop_index",
     "safe_stop_margin_m",
 ]
@@ -528,6 +529,17 @@ SAFE_STOP_TAIL_SAMPLES = 8
 """Points of the coast after the horizon that a safe stop is priced at (evenly over the tail)."""
 
 
+def _safe_stop_tail_ne_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
+    """(T+1, 2, K) each candidate's end and its coast and drift after it, propeller stopped."""
+    cloud, est = costs.cloud, costs.start
+    end = costs.path_ne_m[-1]  # (2, K)
+    tail_times = np.linspace(tail_s / SAFE_STOP_TAIL_SAMPLES, tail_s, SAFE_STOP_TAIL_SAMPLES)
+    tail = coast_tail_ne_m(
+        end, est.psi_rad + cloud.pose[-1, 2, :], cloud.velocity[0], costs.current_ne_mps, tail_times, drag_per_m
+    )
+    return np.concatenate([end[None], tail])
+
+
 def safe_stop_margin_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
     """(K,) each candidate's worst margin to what is never given up, over its path and its coast after it.
 
@@ -545,22 +557,39 @@ def safe_stop_margin_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) 
         return worst
     floor = c.required_m(0.0)[:, None]
     worst = np.minimum(worst, (c.clearance_m - floor).min(axis=0))
-    cloud, est = costs.cloud, costs.start
-    end = costs.path_ne_m[-1]  # (2, K)
-    tail_times = np.linspace(tail_s / SAFE_STOP_TAIL_SAMPLES, tail_s, SAFE_STOP_TAIL_SAMPLES)
-    tail = coast_tail_ne_m(
-        end, est.psi_rad + cloud.pose[-1, 2, :], cloud.velocity[0], costs.current_ne_mps, tail_times, drag_per_m
-    )
-    drift = obstacle_clearance_m(np.concatenate([end[None], tail]), c.centers_ne_m, c.radii_m)  # (M, K)
+    drift = obstacle_clearance_m(_safe_stop_tail_ne_m(costs, drag_per_m, tail_s), c.centers_ne_m, c.radii_m)
     out: NDArray[np.float64] = np.minimum(worst, (drift - floor).min(axis=0))
     return out
 
 
+def safe_stop_end_margin_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
+    """(K,) where each candidate's coast and drift leave it: the least obstacle clearance less its floor (m)."""
+    c = costs.constraints
+    if c.safety_m.size == 0:
+        return np.zeros(costs.J.shape[0])
+    last = _safe_stop_tail_ne_m(costs, drag_per_m, tail_s)[-1]  # (2, K)
+    clearance = (
+        np.hypot(last[0][None] - c.centers_ne_m[:, :1], last[1][None] - c.centers_ne_m[:, 1:]) - c.radii_m[:, None]
+    )
+    out: NDArray[np.float64] = (clearance - c.required_m(0.0)[:, None]).min(axis=0)
+    return out
+
+
 def safe_stop_index(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> int:
-    """The safe stop: the candidate with the largest worst margin (path, coast and drift); ties to the lower J."""
+    """The safe stop: among the candidates as safe as the safest, the one whose drift ends clearest.
+
+    As safe: a worst margin (path, coast and drift) within RECOVERY_TOLERANCE_M
+    of the largest.  Inside an obstacle's floor already, every candidate's
+    worst is where it starts, and the largest worst alone picked by cost: a
+    vehicle drifted 4 m into a rock crept 4 m deeper at the slowest
+    propeller (gen-paper-1007-short).  Where the drift ends tells them apart,
+    and takes the way out.  Ties go to the lower J.
+    """
     margin = safe_stop_margin_m(costs, drag_per_m, tail_s)
+    end = safe_stop_end_margin_m(costs, drag_per_m, tail_s)
     J = np.where(np.isfinite(costs.J), costs.J, np.inf)
-    return int(np.lexsort((J, -margin))[0])
+    as_safe = margin >= margin.max() - RECOVERY_TOLERANCE_M
+    return int(np.lexsort((J, -end, ~as_safe))[0])
 
 
 @dataclass(frozen=True)
