@@ -1,4 +1,4 @@
-"""The path's end: the fleet surfaces when it is there, not when its virtual point is."""
+"""Where the fleet surfaces: at the path's end when it is there (not its virtual point), never adrift onto a rock."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from autonomy.vehicle import VehicleLoop
 from autonomy.vehicle.loop import ARRIVAL_SLACK_M
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
+from bridge.acoustic.messages import ObstacleMessage
 from bridge.acoustic.modem import AcousticModem
 from bridge.acoustic.transport import MemoryAcousticTransport
 from bridge.mavlink.board import MavlinkBoardWire
@@ -100,3 +101,25 @@ def test_the_fleet_goes_on_without_a_vehicle_that_is_not_there_after_the_wait(lo
         _hear(loop, 3, t, _on_slot(loop, 3, t, short_m=100.0))  # still heard, still stuck
         waits.append(not loop._arrived(t, _estimate(t, here)))
     assert waits == [True] * 6 + [False]
+
+
+def _rock(loop: VehicleLoop, centre: tuple[float, float], radius_m: float) -> None:
+    loop.avoid.heard(ObstacleMessage(centre[0], centre[1], radius_m, 1.0, 7), 1, 0.0)
+    loop.avoid.map.tick(0.0)
+    assert loop.avoid.obstacles
+
+
+def _adrift(current: tuple[float, float]) -> Estimate:
+    return Estimate(0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, current_ne_mps=current)  # way off: it drifts
+
+
+def test_a_surfacing_waits_while_the_current_would_set_the_vehicle_onto_a_rock(loop: VehicleLoop) -> None:
+    _rock(loop, (100.0, 30.0), 10.0)  # 20 m to the east; 0.25 m/s east is 30 m in two minutes
+    loop._surfacings = [(0.0, 2)]
+    assert not loop._surface_clear(0.0, _adrift((0.0, 0.25)), 2)
+
+
+def test_a_surfacing_goes_ahead_where_the_drift_keeps_clear(loop: VehicleLoop) -> None:
+    _rock(loop, (100.0, 30.0), 10.0)
+    loop._surfacings = [(0.0, 2)]
+    assert loop._surface_clear(0.0, _adrift((0.0, -0.25)), 2)  # setting away from it

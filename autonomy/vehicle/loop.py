@@ -42,6 +42,7 @@ import numpy as np
 from autonomy.control import ControlContext, Controller, make_controller
 from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
+from autonomy.control.cost import coast_tail_ne_m, obstacle_clearance_m
 from autonomy.control.path import Path, corner_radius_m
 from autonomy.control.types import ControlDecision, ControlStatus, LegReference, Relaxation
 from autonomy.estimation.ekf import Health, NavigationEkf
@@ -136,6 +137,8 @@ HOLD_SPEED_MPS = 0.3
 """Below this the slot reference counts as still."""
 HOLD_RADIUS_M = 5.0
 """Within this of a still slot (or past it) the vehicle coasts."""
+SURFACE_DRIFT_S = 120.0
+"""How long a surfacing leaves a vehicle adrift: down to the surface, the fix and the data, back down."""
 ARRIVAL_SLACK_M = 15.0
 """At the path's end a vehicle whose position puts it within this of the last waypoint has arrived."""
 END_RUN_M = 40.0
@@ -293,6 +296,7 @@ class VehicleLoop:
         self._progress_reports: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
         self._end_wait_since: float | None = None
+        self._surface_put_off: tuple[float, int] | None = None
         self._end_wait_over = False
         self._command = ActuatorCommand(0.0, 0.0, 0.0)
         # A coordinator's own share of its decision, held until the MODE frame has reached the fleet.
@@ -557,7 +561,7 @@ class VehicleLoop:
             events.append(MissionEvent.FAULT)
         if mode is MissionMode.LOITER and self._ready(t_s, est):
             events.append(MissionEvent.FORMATION_READY)
-        if self._surfacings and t_s >= self._surfacings[0][0]:
+        if self._surfacings and t_s >= self._surfacings[0][0] and self._surface_clear(t_s, est, self._surfacings[0][1]):
             self._surfacing_vehicle = self._surfacings[0][1]
             events.append(MissionEvent.SURFACE_DUE)
         if mode is MissionMode.C and not self.formation.in_transition(t_s) and self._formed(t_s, est):
@@ -809,6 +813,50 @@ class VehicleLoop:
     def _assembling(self) -> bool:
         """In the LOITER that assembles the formation at the start (not an operator's hold or a wait)."""
         return self.mode is MissionMode.LOITER and assembling(self.mission.automaton, self._context())
+
+    def _surface_clear(self, t_s: float, est: Estimate, vehicle_id: int) -> bool:
+        """Whether ``vehicle_id`` may surface where it is: its coast and drift there keep clear of the map.
+
+        Surfaced, a vehicle has no way on and the current carries it: one that surfaced where it was held
+        up beside a rock drifted onto it at 0.24 m/s for a minute (gen-paper-1007-short, 8 m inside).
+        So a surfacing waits, said once, until its coast and SURFACE_DRIFT_S of drift (down to the
+        surface, the fix and the data, back down) keep the obstacles' floor.  A neighbour not heard
+        from is not held up: there is nothing to judge by.
+        """
+        if vehicle_id == self.id:
+            start, speed, age = (est.x_m, est.y_m), max(est.u_mps, 0.0), 0.0
+        elif (r := self._neighbour_reports.get(vehicle_id)) is not None:
+            start, speed, age = r.position_ne_m, r.speed_mps, max(t_s - r.t_s, 0.0)
+        else:
+            return True
+        obstacles = self.avoid.obstacles
+        if not obstacles:
+            return True
+        # Coasting up, the rudder holds the path's heading (_steer); or, had it no way on, the water alone.
+        heading = path_heading_rad(self.path, self.path.project_sigma_m(*start))
+        times = age + np.linspace(0.0, SURFACE_DRIFT_S, 25)
+        drift = coast_tail_ne_m(
+            np.array([[start[0], start[0]], [start[1], start[1]]]),
+            np.array([heading, heading]),
+            np.array([speed, 0.0]),
+            est.current_ne_mps,
+            times,
+            -self._k.X_uu / self._k.m_surge_kg,
+        )
+        centers = np.array([o.center_ne_m for o in obstacles])
+        radii = np.array([o.radius_m for o in obstacles])
+        clearance = float(obstacle_clearance_m(drift, centers, radii).min())
+        clear = clearance >= self.setup.controller_settings.ras_mpc.safety_floor_m
+        if not clear and self._surface_put_off != self._surfacings[0] and self.log is not None:
+            self.log.log_event(
+                t_s,
+                LogLevel.WARNING,
+                f"surfacing of vehicle {vehicle_id} put off: adrift there it would come within "
+                f"{clearance:.1f} m of a mapped obstacle",
+            )
+        if not clear:
+            self._surface_put_off = self._surfacings[0]
+        return clear
 
     def _short_of_end_m(self, t_s: float, est: Estimate) -> dict[int, float]:
         """How far short of the last waypoint (m) the vehicles are that are more than ARRIVAL_SLACK_M short.
