@@ -510,8 +510,13 @@ def _messages(path: Path, topics: tuple[str, ...]) -> list[tuple[str, float, dic
 NAMES = sorted(p.stem for p in FAULTS_DIR.glob("*.toml"))
 
 
+def _one_worker(names: list[str]) -> list[Any]:
+    """Each scenario's tests on one xdist worker, so the run they share is flown once, not once per worker."""
+    return [pytest.param(n, marks=pytest.mark.xdist_group(f"flight-{n}")) for n in names]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", _one_worker(NAMES))
 def test_the_fault_scenario_completes_and_its_summary_records_each_fault(
     name: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
@@ -530,14 +535,14 @@ def test_the_fault_scenario_completes_and_its_summary_records_each_fault(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", _one_worker(NAMES))
 def test_nothing_collides(name: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     summary = _summary(_flown(name, tmp_path_factory))
     assert summary["collisions"] == 0, summary["min_separation_m"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", _one_worker(NAMES))
 def test_every_flight_log_reads_and_a_crashed_daemons_up_to_its_crash(
     name: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
@@ -564,7 +569,9 @@ def test_every_flight_log_reads_and_a_crashed_daemons_up_to_its_crash(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal])
+@pytest.mark.parametrize(
+    "name", _one_worker([n for n in NAMES if load_scenario(FAULTS_DIR / f"{n}.toml").expect.reach_goal])
+)
 def test_a_fault_the_fleet_flies_through_meets_its_expectations(
     name: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
@@ -583,11 +590,12 @@ def _wire_ok(summary: dict[str, Any]) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", _one_worker(NAMES))
 def test_every_message_on_the_board_wire_is_accounted_for(name: str, tmp_path_factory: pytest.TempPathFactory) -> None:
     _wire_ok(_summary(_flown(name, tmp_path_factory)))
 
 
+@pytest.mark.xdist_group("flight-malformed-frames")
 @pytest.mark.slow
 def test_malformed_frames_on_every_wire_are_counted_and_dropped_and_none_reaches_the_loop(
     tmp_path_factory: pytest.TempPathFactory,
@@ -607,6 +615,7 @@ def test_malformed_frames_on_every_wire_are_counted_and_dropped_and_none_reaches
     assert summary["reached_goal"] is True and set(summary["final_modes"].values()) == {"RECOVERY"}
 
 
+@pytest.mark.xdist_group("flight-dvl-dropout")
 @pytest.mark.slow
 def test_a_dvl_dropout_of_60_s_is_flown_through_on_dead_reckoning(tmp_path_factory: pytest.TempPathFactory) -> None:
     out = _flown("dvl-dropout", tmp_path_factory)
@@ -621,6 +630,7 @@ def test_a_dvl_dropout_of_60_s_is_flown_through_on_dead_reckoning(tmp_path_facto
     assert summary["reached_goal"] is True and set(summary["final_modes"].values()) == {"RECOVERY"}
 
 
+@pytest.mark.xdist_group("flight-gps-jump-surfacing")
 @pytest.mark.slow
 def test_a_50_m_gps_jump_at_a_surfacing_is_gated_out_by_the_ekf(tmp_path_factory: pytest.TempPathFactory) -> None:
     out = _flown("gps-jump-surfacing", tmp_path_factory)
@@ -641,6 +651,7 @@ def test_a_50_m_gps_jump_at_a_surfacing_is_gated_out_by_the_ekf(tmp_path_factory
     assert summary["reached_goal"] is True and summary["expect_ok"] is True, summary["expect_failures"]
 
 
+@pytest.mark.xdist_group("flight-acoustic-loss")
 @pytest.mark.slow
 def test_half_the_acoustic_frames_lost_for_five_minutes_the_fleet_still_flies_the_mission(
     tmp_path_factory: pytest.TempPathFactory,
@@ -654,6 +665,7 @@ def test_half_the_acoustic_frames_lost_for_five_minutes_the_fleet_still_flies_th
     assert summary["reached_goal"] is True and set(summary["final_modes"].values()) == {"RECOVERY"}
 
 
+@pytest.mark.xdist_group("flight-coordinator-crash")
 @pytest.mark.slow
 def test_after_the_coordinators_crash_the_next_id_issues_the_decisions(
     tmp_path_factory: pytest.TempPathFactory,
@@ -679,6 +691,7 @@ def test_after_the_coordinators_crash_the_next_id_issues_the_decisions(
     assert summary["reached_goal"] is False  # vehicle 1 never got there
 
 
+@pytest.mark.xdist_group("flight-coordinator-crash")
 @pytest.mark.slow
 def test_after_the_coordinators_crash_its_board_lets_it_rise_clear_of_the_fleet(
     tmp_path_factory: pytest.TempPathFactory,
@@ -693,6 +706,7 @@ def test_after_the_coordinators_crash_its_board_lets_it_rise_clear_of_the_fleet(
     assert fault["effect"]["surfaced_at_s"] == pytest.approx(fault["active_from_s"] + 61.0, abs=0.5)
 
 
+@pytest.mark.xdist_group("flight-daemon-restart")
 @pytest.mark.slow
 def test_a_restarted_daemon_resumes_its_snapshot_from_its_last_logged_estimate_and_ends_with_the_fleet(
     tmp_path_factory: pytest.TempPathFactory,
@@ -726,6 +740,7 @@ def test_a_restarted_daemon_resumes_its_snapshot_from_its_last_logged_estimate_a
     assert sum(len(_messages(out / name, ("/command",))) for name in effect["log_files"]) > 0
 
 
+@pytest.mark.xdist_group("flight-stuck-rudder")
 @pytest.mark.slow
 def test_a_stuck_rudder_shows_as_actual_against_commanded_in_the_log(tmp_path_factory: pytest.TempPathFactory) -> None:
     out = _flown("stuck-rudder", tmp_path_factory)
@@ -753,7 +768,9 @@ def test_a_stuck_rudder_shows_as_actual_against_commanded_in_the_log(tmp_path_fa
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["dvl-dropout", "gps-jump-surfacing", "acoustic-loss", "malformed-frames"])
+@pytest.mark.parametrize(
+    "name", _one_worker(["dvl-dropout", "gps-jump-surfacing", "acoustic-loss", "malformed-frames"])
+)
 def test_a_fault_the_vehicle_can_fly_through_trips_no_abort(
     name: str, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
@@ -763,11 +780,13 @@ def test_a_fault_the_vehicle_can_fly_through_trips_no_abort(
     assert set(summary["final_modes"].values()) == {"RECOVERY"}
 
 
+@pytest.mark.xdist_group("flight-malformed-frames")
 @pytest.mark.slow
 def test_garbage_on_every_wire_trips_no_failsafe_at_all(tmp_path_factory: pytest.TempPathFactory) -> None:
     assert _summary(_flown("malformed-frames", tmp_path_factory))["failsafe_actions"] == []
 
 
+@pytest.mark.xdist_group("flight-dvl-dropout-long")
 @pytest.mark.slow
 def test_an_estimator_degraded_too_long_surfaces_that_vehicle_for_a_fix_and_it_rejoins(
     tmp_path_factory: pytest.TempPathFactory,
@@ -785,6 +804,7 @@ def test_an_estimator_degraded_too_long_surfaces_that_vehicle_for_a_fix_and_it_r
     assert summary["final_modes"] == {"1": "RECOVERY", "2": "RECOVERY", "3": "RECOVERY"}
 
 
+@pytest.mark.xdist_group("flight-acoustic-silence")
 @pytest.mark.slow
 def test_a_lost_link_holds_the_fleet_and_it_flies_on_once_it_hears_again(
     tmp_path_factory: pytest.TempPathFactory,
@@ -808,6 +828,7 @@ def _modes_after(out: Path, vid: int, t_s: float) -> list[tuple[float, str]]:
     return [(t, p["mode"]) for _, t, p in _messages(out / f"vehicle-{vid}.mcap", ("/mode",)) if t >= t_s]
 
 
+@pytest.mark.xdist_group("flight-acoustic-silence-long")
 @pytest.mark.slow
 def test_a_link_lost_for_good_trips_the_hold_at_120_s_and_the_recovery_at_600_s_of_silence_on_every_vehicle(
     tmp_path_factory: pytest.TempPathFactory,
@@ -826,6 +847,7 @@ def test_a_link_lost_for_good_trips_the_hold_at_120_s_and_the_recovery_at_600_s_
         assert recover - hold == pytest.approx(600.0 - 120.0, abs=0.15), vid
 
 
+@pytest.mark.xdist_group("flight-acoustic-silence-long")
 @pytest.mark.slow
 def test_a_link_lost_for_good_holds_each_vehicle_in_loiter_then_ends_its_mission_in_recovery(
     tmp_path_factory: pytest.TempPathFactory,
@@ -842,6 +864,7 @@ def test_a_link_lost_for_good_holds_each_vehicle_in_loiter_then_ends_its_mission
     assert summary["reached_goal"] is False  # the mission ended short of the last waypoint
 
 
+@pytest.mark.xdist_group("flight-acoustic-silence-long")
 @pytest.mark.slow
 def test_a_link_lost_for_good_surfaces_every_vehicle_in_recovery_and_the_run_ends_once_all_are_up(
     tmp_path_factory: pytest.TempPathFactory,
