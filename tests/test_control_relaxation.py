@@ -15,8 +15,7 @@ from autonomy.control.mpc import (
     Constraints,
     evaluate_candidates,
     relax,
-    safe_stop_end_margin_m,
-    safe_stop_margin_m,
+    safe_stop_margins_m,
 )
 from autonomy.lookup.tables import LookupTables, ensure_tables
 from autonomy.records import CircleObstacle, Estimate, NeighbourPrediction
@@ -140,9 +139,7 @@ def test_inside_the_floor_a_safe_stop_takes_the_clearest_coast(tables: LookupTab
     assert d.status is ControlStatus.SAFE_STOP and d.relaxation is Relaxation.SAFE_STOP and d.n_feasible == 0
     costs = evaluate_candidates(tables, _est(), LEG, MpcConfig(), (0.0, 0.0), wall)
     k = tables.coefficients
-    drag, tail = -k.X_uu / k.m_surge_kg, MpcConfig().safe_stop_tail_s
-    margin = safe_stop_margin_m(costs, drag, tail)
-    end = safe_stop_end_margin_m(costs, drag, tail)
+    margin, end = safe_stop_margins_m(costs, k.coast_drag_per_m, MpcConfig().safe_stop_tail_s)
     as_safe = margin >= margin.max() - RECOVERY_TOLERANCE_M
     assert as_safe[d.chosen_index] and end[d.chosen_index] == end[as_safe].max()
 
@@ -152,26 +149,25 @@ def test_inside_a_rock_a_safe_stop_ends_out_of_it_not_deeper_nor_through(tables:
     d = RasMpc(tables).step(_est(), LEG, rock)
     costs = evaluate_candidates(tables, _est(), LEG, MpcConfig(), (0.0, 0.0), rock)
     k = tables.coefficients
-    drag, tail = -k.X_uu / k.m_surge_kg, MpcConfig().safe_stop_tail_s
-    margin = safe_stop_margin_m(costs, drag, tail)
+    margin, end = safe_stop_margins_m(costs, k.coast_drag_per_m, MpcConfig().safe_stop_tail_s)
     start = -1.0 - 1.5  # clearance less the floor
-    assert safe_stop_end_margin_m(costs, drag, tail)[d.chosen_index] > start  # out, not deeper
+    assert end[d.chosen_index] > start  # out, not deeper
     assert margin[d.chosen_index] >= margin.max() - RECOVERY_TOLERANCE_M  # not through the middle
 
 
 def test_a_safe_stop_prices_the_current_setting_onto_the_rock(tables: LookupTables) -> None:
     rock = ControlContext((CircleObstacle((8.0, 5.0), 1.0, 4.0),))  # 1 m off its surface, to starboard
     k = tables.coefficients
-    drag = -k.X_uu / k.m_surge_kg
+    drag = k.coast_drag_per_m
     still = evaluate_candidates(tables, _est(), LEG, MpcConfig(), (0.0, 0.0), rock)
     onto = evaluate_candidates(tables, _est(current=(0.0, 0.3)), LEG, MpcConfig(), (0.0, 0.3), rock)
     # the same candidates, drifting east onto the rock for 30 s after the horizon: no stop is as safe
-    assert safe_stop_margin_m(onto, drag, 30.0).max() < safe_stop_margin_m(still, drag, 30.0).max()
+    assert safe_stop_margins_m(onto, drag, 30.0)[0].max() < safe_stop_margins_m(still, drag, 30.0)[0].max()
 
 
 def test_the_coast_after_a_stop_follows_the_vehicle_model() -> None:
     c = load_vehicle_params().coefficients
-    drag = -c.X_uu / c.m_surge_kg
+    drag = c.coast_drag_per_m
     for seconds in (10.0, 30.0):
         modelled, _ = coast(c, 1.5, seconds)
         closed = float(coast_distance_m(np.array(1.5), np.array(seconds), drag))

@@ -141,6 +141,11 @@ class ModelCoefficients:
     rudder_rate_max_radps: float
     rudder_time_constant_s: float
 
+    @property
+    def coast_drag_per_m(self) -> float:
+        """a = -X_uu / (m - X_udot) (1/m): how fast surge decays with the propeller stopped, u' = -a u |u|."""
+        return -self.X_uu / self.m_surge_kg
+
 
 class VehicleParams(_Section):
     """A validated vehicle parameter file (see ``config/vehicles/remus100.toml``)."""

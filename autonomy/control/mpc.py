@@ -100,9 +100,8 @@ __all__ = [
     "Timer",
     "evaluate_candidates",
     "relax",
-    "safe_stop_end_margin_m",
     "safe_stop_index",
-    "safe_stop_margin_m",
+    "safe_stop_margins_m",
 ]
 
 Timer = Callable[[], float]
@@ -540,39 +539,31 @@ def _safe_stop_tail_ne_m(costs: CandidateCosts, drag_per_m: float, tail_s: float
     return np.concatenate([end[None], tail])
 
 
-def safe_stop_margin_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
-    """(K,) each candidate's worst margin to what is never given up, over its path and its coast after it.
+def safe_stop_margins_m(
+    costs: CandidateCosts, drag_per_m: float, tail_s: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(K,) each candidate's worst margin to what is never given up, and (K,) where its drift leaves it.
 
-    The margin is the least of: the distance to each neighbour's prediction
-    beyond separation_min_m over the horizon (not the widened tube: a safe
-    stop weighs the rock and the neighbour on the same footing, and a tube
-    widened by a stale report would drive it from a guess onto a rock), and
-    each obstacle's clearance minus its floor over the path and over the
-    coast and drift that follow the horizon with the propeller stopped
-    (:func:`autonomy.control.cost.coast_tail_ne_m`).  Larger is safer.
+    The worst margin is the least, over its path and the coast and drift
+    that follow the horizon with the propeller stopped
+    (:func:`autonomy.control.cost.coast_tail_ne_m`), of: the distance to
+    each neighbour's prediction beyond separation_min_m over the horizon (not
+    the widened tube: a safe stop weighs the rock and the neighbour on the
+    same footing, and a tube widened by a stale report would drive it from a
+    guess onto a rock), and each obstacle's clearance minus its floor.  The
+    end margin is the least obstacle clearance less its floor at the drift's
+    last point (zeros with no obstacle near).  Larger is safer (m).
     """
     c = costs.constraints
     worst = c.hull_margin_m.copy()
     if c.safety_m.size == 0:
-        return worst
+        return worst, np.zeros(costs.J.shape[0])
     floor = c.required_m(0.0)[:, None]
     worst = np.minimum(worst, (c.clearance_m - floor).min(axis=0))
-    drift = obstacle_clearance_m(_safe_stop_tail_ne_m(costs, drag_per_m, tail_s), c.centers_ne_m, c.radii_m)
-    out: NDArray[np.float64] = np.minimum(worst, (drift - floor).min(axis=0))
-    return out
-
-
-def safe_stop_end_margin_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
-    """(K,) where each candidate's coast and drift leave it: the least obstacle clearance less its floor (m)."""
-    c = costs.constraints
-    if c.safety_m.size == 0:
-        return np.zeros(costs.J.shape[0])
-    last = _safe_stop_tail_ne_m(costs, drag_per_m, tail_s)[-1]  # (2, K)
-    clearance = (
-        np.hypot(last[0][None] - c.centers_ne_m[:, :1], last[1][None] - c.centers_ne_m[:, 1:]) - c.radii_m[:, None]
-    )
-    out: NDArray[np.float64] = (clearance - c.required_m(0.0)[:, None]).min(axis=0)
-    return out
+    tail = _safe_stop_tail_ne_m(costs, drag_per_m, tail_s)
+    drift = obstacle_clearance_m(tail, c.centers_ne_m, c.radii_m)  # (M, K)
+    last = obstacle_clearance_m(tail[-1:].repeat(2, axis=0), c.centers_ne_m, c.radii_m)  # (M, K), the point
+    return np.minimum(worst, (drift - floor).min(axis=0)), (last - floor).min(axis=0)
 
 
 def safe_stop_index(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> int:
@@ -585,8 +576,7 @@ def safe_stop_index(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> 
     propeller (gen-paper-1007-short).  Where the drift ends tells them apart,
     and takes the way out.  Ties go to the lower J.
     """
-    margin = safe_stop_margin_m(costs, drag_per_m, tail_s)
-    end = safe_stop_end_margin_m(costs, drag_per_m, tail_s)
+    margin, end = safe_stop_margins_m(costs, drag_per_m, tail_s)
     J = np.where(np.isfinite(costs.J), costs.J, np.inf)
     as_safe = margin >= margin.max() - RECOVERY_TOLERANCE_M
     return int(np.lexsort((J, -end, ~as_safe))[0])
@@ -628,7 +618,7 @@ class AsMpc:
         self.relaxations: Counter[Relaxation] = Counter()
         """Lookups that gave way, by how far (SAFE_STOP: the safe stops)."""
         k = tables.coefficients
-        self._drag_per_m = -k.X_uu / k.m_surge_kg
+        self._drag_per_m = k.coast_drag_per_m
 
     def reset(self) -> None:
         self._plan = None

@@ -841,7 +841,7 @@ class VehicleLoop:
             np.array([speed, 0.0]),
             est.current_ne_mps,
             times,
-            -self._k.X_uu / self._k.m_surge_kg,
+            self._k.coast_drag_per_m,
         )
         centers = np.array([o.center_ne_m for o in obstacles])
         radii = np.array([o.radius_m for o in obstacles])
