@@ -3,44 +3,21 @@
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
+from collections.abc import Callable
 
 import pytest
 
-from autonomy.control.config import DEFAULT_SETTINGS
-from autonomy.daemon.config import load_daemon_config
-from autonomy.daemon.mission import load_mission
 from autonomy.formation import ProgressState
-from autonomy.lookup.tables import LookupTables
 from autonomy.mission.automaton import MissionState
 from autonomy.vehicle import VehicleLoop
-from bridge.acoustic.codec import FrameCodec
-from bridge.acoustic.mac import TdmaSchedule
-from bridge.acoustic.modem import AcousticModem
-from bridge.acoustic.transport import MemoryAcousticTransport
-from bridge.mavlink.board import MavlinkBoardWire
 from bridge.records import MissionMode
-from bridge.transport import memory_pair
-from vehicle_model import VehicleParams
-from vehicle_model.board import actuator_limits
 
-ROOT = Path(__file__).resolve().parents[1]
 M = MissionMode
 
 
-@pytest.fixture(scope="module")
-def tables() -> LookupTables:
-    return LookupTables.open(ROOT / "tables" / "remus100")
-
-
 @pytest.fixture
-def loop(tables: LookupTables, params: VehicleParams) -> VehicleLoop:
-    mission = load_mission(load_daemon_config(ROOT / "config" / "daemon" / "vehicle-2.toml"))
-    setup = mission.setup(2, (1, 2, 3), params, tables, DEFAULT_SETTINGS, 80.0)
-    setup = dataclasses.replace(setup, stall_max_s=100.0, stall_progress_m=5.0)
-    board = MavlinkBoardWire(memory_pair()[0], 2, actuator_limits(params.coefficients), lambda: 0.0)
-    schedule = TdmaSchedule.for_fleet((1, 2, 3), epoch_s=0.0)
-    return VehicleLoop(setup, board, AcousticModem(2, MemoryAcousticTransport(2), schedule, FrameCodec(32)))
+def loop(make_loop: Callable[..., VehicleLoop]) -> VehicleLoop:
+    return make_loop(stall_max_s=100.0, stall_progress_m=5.0)
 
 
 def _at(loop: VehicleLoop, t_s: float, sigma_m: float, state: MissionState) -> bool:
