@@ -226,3 +226,11 @@ def test_a_restarted_loop_counts_acoustic_silence_from_its_own_start() -> None:
     monitor = FailsafeMonitor(1, FailsafeLimits(acoustic_silent_loiter_s=120.0))
     assert kinds(monitor, healthy(300.0, mission_start_s=0.0, acoustic_last_s=None)) == set()
     assert kinds(monitor, healthy(421.0, mission_start_s=0.0, acoustic_last_s=None)) == {FailsafeKind.ACOUSTIC_SILENT}
+
+
+def test_a_lag_is_not_carried_over_ticks_that_command_no_rudder() -> None:
+    monitor = FailsafeMonitor(1, FailsafeLimits(rudder_mismatch_s=5.0))
+    for k in range(20):  # 2 s behind a step
+        assert kinds(monitor, healthy(k * 0.1, rudder_commanded_rad=0.3, rudder_actual_rad=0.0)) == set()
+    for k in range(20, 100):  # then 8 s not underway (no command, no rudder reported): nothing to compare
+        assert kinds(monitor, healthy(k * 0.1, rudder_commanded_rad=None, rudder_actual_rad=None)) == set()

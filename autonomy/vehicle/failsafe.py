@@ -208,9 +208,16 @@ class FailsafeMonitor:
             found.append(
                 (FailsafeKind.ACTUATOR_STALE, FailsafeResponse.ABORT, f"no actuator status for {actuators:.1f} s")
             )
-        if obs.rudder_commanded_rad is not None and obs.rudder_actual_rad is not None:
-            off = abs(obs.rudder_actual_rad - obs.rudder_commanded_rad) > lim.rudder_mismatch_rad
-            self._mismatch_since = (t if self._mismatch_since is None else self._mismatch_since) if off else None
+        # A tick without a command or a reported rudder is no evidence of a mismatch: the watch starts
+        # over.  Held over it, a lag that began as the vehicle stopped being underway (the loop then
+        # reports neither) ran on unobserved and aborted a healthy vehicle 5 s later ("rudder at 0.0 deg,
+        # commanded 0.0 deg", gen-polygons-75-short).
+        off = (
+            obs.rudder_commanded_rad is not None
+            and obs.rudder_actual_rad is not None
+            and abs(obs.rudder_actual_rad - obs.rudder_commanded_rad) > lim.rudder_mismatch_rad
+        )
+        self._mismatch_since = (t if self._mismatch_since is None else self._mismatch_since) if off else None
         if persisted_s(t, self._mismatch_since) >= lim.rudder_mismatch_s:
             found.append(
                 (
