@@ -275,8 +275,14 @@ class VehicleLoop:
         radius = formation_corner_radius_m(corner_radius_m(k, setup.speed_mps), offsets)
         self.path = Path(setup.waypoints_ne_m, radius)
         self.progress = ProgressState(0.0, 0.0, 0.0)
+        # The coordinator repeats its latest MODE in each of its slots while a vehicle is behind: once
+        # every 20 s (every second cycle) a wing that missed one stayed in LOITER for 50 s while the
+        # others flew B, then crossed them to its slot (gen-paper-63-short).  MODE is 27 bits; NAV, MODE
+        # and an obstacle still fit a frame.
+        schedule = modem.schedule
+        rebroadcast_s = max(schedule.cycle_s - schedule.slot_s, schedule.slot_s)
         self.mission: VehicleMission = start_mission(
-            CoordinatorConfig(self.id, frozenset(setup.fleet_ids), setup.spacing_m)
+            CoordinatorConfig(self.id, frozenset(setup.fleet_ids), setup.spacing_m, rebroadcast_s=rebroadcast_s)
         )
         self._mission_pattern = FormationPattern[setup.pattern.name]
         self._t = 0.0
