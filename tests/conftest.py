@@ -43,15 +43,16 @@ def remus_tables() -> LookupTables:
 def make_loop(remus_tables: LookupTables, params: VehicleParams) -> Callable[..., VehicleLoop]:
     """Vehicle 2 of the shipped daemon config, in a fleet of three, on memory wires; ``VehicleSetup`` fields by keyword.
 
-    For the tests of one of the loop's rules by itself, without a whole tick round it.
+    For the tests of one of the loop's rules by itself, without a whole tick round it, and of a
+    restart (``epoch_s``: the TDMA epoch on the loop's clock).
     """
 
-    def make(**setup_fields: Any) -> VehicleLoop:
+    def make(epoch_s: float = 0.0, **setup_fields: Any) -> VehicleLoop:
         mission = load_mission(load_daemon_config(ROOT / "config" / "daemon" / "vehicle-2.toml"))
         setup = mission.setup(2, (1, 2, 3), params, remus_tables, DEFAULT_SETTINGS, 80.0)
         setup = dataclasses.replace(setup, **setup_fields)
         board = MavlinkBoardWire(memory_pair()[0], 2, actuator_limits(params.coefficients), lambda: 0.0)
-        schedule = TdmaSchedule.for_fleet((1, 2, 3), epoch_s=0.0)
+        schedule = TdmaSchedule.for_fleet((1, 2, 3), epoch_s=epoch_s)
         return VehicleLoop(setup, board, AcousticModem(2, MemoryAcousticTransport(2), schedule, FrameCodec(32)))
 
     return make

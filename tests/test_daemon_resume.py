@@ -8,6 +8,7 @@ names; nothing runs in real time.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from datetime import UTC, datetime
@@ -16,9 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autonomy.control.config import DEFAULT_SETTINGS
-from autonomy.daemon.config import load_daemon_config
-from autonomy.daemon.mission import DaemonMission, load_mission
 from autonomy.daemon.resume import (
     ESTIMATE_FILE,
     ESTIMATE_MAX_AGE_S,
@@ -32,46 +30,20 @@ from autonomy.daemon.resume import (
 from autonomy.daemon.run import MissionClock, TickStats, log_file_path
 from autonomy.daemon.state import MissionSnapshot
 from autonomy.formation import Pattern
-from autonomy.lookup.tables import LookupTables
 from autonomy.obstacles.map import MappedObstacle
 from autonomy.obstacles.welzl import EnclosingCircle
 from autonomy.vehicle import VehicleLoop
 from autonomy.vehicle.failsafe import inside_polygon
-from bridge.acoustic.codec import FrameCodec
-from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.messages import FormationPattern
-from bridge.acoustic.modem import AcousticModem
-from bridge.acoustic.transport import MemoryAcousticTransport
 from bridge.errors import ConfigError
-from bridge.mavlink.board import MavlinkBoardWire
 from bridge.records import MissionMode
-from bridge.transport import memory_pair
-from vehicle_model import VehicleParams
-from vehicle_model.board import actuator_limits
 
-ROOT = Path(__file__).resolve().parents[1]
 EPOCH = datetime(2026, 6, 1, 9, 0, tzinfo=UTC).timestamp()
 
 
-@pytest.fixture(scope="module")
-def tables() -> LookupTables:
-    return LookupTables.open(ROOT / "tables" / "remus100")
-
-
-@pytest.fixture(scope="module")
-def mission() -> DaemonMission:
-    return load_mission(load_daemon_config(ROOT / "config" / "daemon" / "vehicle-2.toml"))
-
-
 @pytest.fixture
-def new_loop(mission: DaemonMission, tables: LookupTables, params: VehicleParams) -> Callable[[], VehicleLoop]:
-    def build() -> VehicleLoop:
-        setup = mission.setup(2, (1, 2, 3), params, tables, DEFAULT_SETTINGS, 80.0)
-        board = MavlinkBoardWire(memory_pair()[0], 2, actuator_limits(params.coefficients), lambda: 0.0)
-        schedule = TdmaSchedule.for_fleet((1, 2, 3), epoch_s=-EPOCH)
-        return VehicleLoop(setup, board, AcousticModem(2, MemoryAcousticTransport(2), schedule, FrameCodec(32)))
-
-    return build
+def new_loop(make_loop: Callable[..., VehicleLoop]) -> Callable[[], VehicleLoop]:
+    return functools.partial(make_loop, epoch_s=-EPOCH)
 
 
 def _obstacle(oid: int, center: tuple[float, float], radius: float) -> MappedObstacle:
