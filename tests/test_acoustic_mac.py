@@ -96,11 +96,23 @@ def test_nothing_queued_sends_nothing() -> None:
     assert AcousticModem(1, MemoryAcousticTransport(1), TdmaSchedule.for_fleet([1, 2])).tick(0.0) is None
 
 
-def test_priority_is_mode_surface_obstacle_nav() -> None:
+def test_priority_is_mode_surface_nav_obstacle() -> None:
     q = SendQueue()
-    for m in (_nav(0.0), OBSTACLE, SURFACE, MODE):
+    for m in (OBSTACLE, _nav(0.0), SURFACE, MODE):
         q.push(m)
-    assert q.pending() == [MODE, SURFACE, OBSTACLE, _nav(0.0)]
+    assert q.pending() == [MODE, SURFACE, _nav(0.0), OBSTACLE]
+
+
+def test_a_burst_of_obstacles_does_not_keep_the_position_off_the_frame() -> None:
+    transport = MemoryAcousticTransport(1)
+    modem = AcousticModem(1, transport, TdmaSchedule.for_fleet([1, 2]), FrameCodec(32))
+    for i in range(8):
+        modem.send(ObstacleMessage(10.0 * i, 0.0, 5.0, 0.5))
+    modem.send(_nav(0.0))
+    frame = modem.tick(0.0)
+    assert frame is not None
+    sent = decode_frame(frame, rx_t_s=0.0).messages
+    assert sent[0] == _nav(0.0) and any(isinstance(m, ObstacleMessage) for m in sent)
 
 
 def test_a_newer_nav_replaces_an_unsent_older_one() -> None:

@@ -15,12 +15,15 @@ from autonomy.formation import (
     FormationState,
     NeighbourReport,
     Pattern,
+    ProgressState,
     dead_reckon_ne_m,
     desired_offset_ne_m,
     latest_reports,
     predict_neighbours,
     slot_point_ne_m,
+    slot_reference,
 )
+from autonomy.formation.neighbours import SLOT_BLEND_S
 from bridge.errors import InputError
 
 TAU = np.array([1.0, 2.0, 3.0, 4.0])  # the tables' sample times after t0 (s)
@@ -112,3 +115,36 @@ def test_a_blend_in_progress_moves_the_target() -> None:
 def test_a_non_finite_report_is_an_input_error() -> None:
     with pytest.raises(InputError, match="not finite"):
         predict_neighbours([NeighbourReport(2, 0.0, (math.nan, 0.0), 0.0, 1.0)], 1.0, TAU, own_id=1)
+
+
+def _slot_of_2(formation: FormationState, progress: ProgressState, t_s: float) -> np.ndarray:
+    return np.asarray(slot_reference(LINE, formation, 2, progress, t_s).point_ne_m)
+
+
+def test_a_neighbour_heading_away_from_its_slot_is_also_kept_clear_of_on_its_way_back_to_it() -> None:
+    formation = FormationState.initial(Pattern.TRIANGLE, 12.0, [1, 2, 3])
+    progress = ProgressState(100.0, 150.0, 1.5)  # vehicle 2's virtual point, as its NAV told it
+    slot = _slot_of_2(formation, progress, 100.0)
+    # Heard 10 m off its slot, heading across the path: its dead reckoning leaves the slot, G_j closes on it.
+    report = NeighbourReport(2, 100.0, (float(slot[0]), float(slot[1]) + 10.0), math.pi / 2, 1.5)
+    preds = predict_neighbours(
+        [report], 110.0, TAU, own_id=1, path=LINE, formation=formation, sigma_end_m=172.0, progress={2: progress}
+    )
+    dead_reckoned, to_slot = preds
+    assert dead_reckoned.vehicle_id == to_slot.vehicle_id == 2
+    assert dead_reckoned.desired_offset_ne_m is not None and to_slot.desired_offset_ne_m is None
+    slot_then = _slot_of_2(formation, progress, 110.0 + TAU[-1])
+    left = 10.0 * math.exp(-(10.0 + TAU[-1]) / SLOT_BLEND_S)
+    assert np.hypot(*(to_slot.positions_ne_m[-1] - slot_then)) == pytest.approx(left, abs=0.5)
+    assert np.hypot(*(dead_reckoned.positions_ne_m[-1] - slot_then)) > 20.0
+
+
+def test_a_neighbour_flying_its_slot_is_predicted_once() -> None:
+    formation = FormationState.initial(Pattern.TRIANGLE, 12.0, [1, 2, 3])
+    progress = ProgressState(100.0, 150.0, 1.5)
+    slot = _slot_of_2(formation, progress, 100.0)
+    report = NeighbourReport(2, 100.0, (float(slot[0]), float(slot[1])), 0.0, 1.5)  # on it, at the path's speed
+    preds = predict_neighbours(
+        [report], 104.0, TAU, own_id=1, path=LINE, formation=formation, sigma_end_m=162.0, progress={2: progress}
+    )
+    assert len(preds) == 1

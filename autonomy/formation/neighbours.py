@@ -20,12 +20,34 @@ point at the horizon's end, with the offsets of the blend at that time.  On
 a straight leg this is R(psi) (o_self - o_j), the slot difference rotated to
 the path heading.  A neighbour without a slot in the formation (or no
 formation) gets no target: separation only.
+
+Where its slot takes it.  Dead reckoning holds a neighbour to its last
+heading and speed, and a report is 5-30 s old: meanwhile the neighbour has
+turned for its slot in a new pattern, slowed, or looped back to it.  At the
+closest approach of two vehicles in fourteen generated missions the
+dead-reckoned neighbour was 7 to 30 m from where it truly was.  But a
+neighbour in formation flies to its slot, and every vehicle knows where that
+slot goes: the path, the pattern and its blend, the shift round the mapped
+obstacles, and the neighbour's own virtual point, which its NAV carries
+(progress_m).  So a neighbour is also kept clear of where it goes if it
+flies to its slot, closing the slot error it had when heard,
+e_j = p_j(t_j) - P_slot,j(t_j):
+
+    G_j(t) = P_slot,j(t) + e_j exp(-(t - t_j) / SLOT_BLEND_S)
+
+a second prediction of the same neighbour, for separation only (no
+formation target), made when it strays ``GHOST_MIN_M`` from the dead
+reckoning somewhere on the horizon.  The hard separation holds round both:
+this vehicle cannot tell which the neighbour is doing, and either is a way
+it may come.  Putting G_j in D_j's place instead (a first try) halved the
+offline prediction error but lost the neighbour that had left its slot to
+go round a rock, and paper-fig6 went from 8 to 5 of seeds 1-10.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,11 +55,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from autonomy.control.path import Path
 from autonomy.formation.reassign import FormationState
-from autonomy.formation.reference import OffsetFrame, slot_point_ne_m
+from autonomy.formation.reference import OffsetFrame, ProgressState, slot_point_ne_m, slot_reference
 from autonomy.records import NeighbourPrediction
 from bridge.errors import InputError
 
-__all__ = ["NeighbourReport", "dead_reckon_ne_m", "desired_offset_ne_m", "latest_reports", "predict_neighbours"]
+__all__ = [
+    "SLOT_BLEND_S",
+    "NeighbourReport",
+    "dead_reckon_ne_m",
+    "desired_offset_ne_m",
+    "latest_reports",
+    "predict_neighbours",
+    "toward_slot_ne_m",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -64,6 +94,44 @@ def dead_reckon_ne_m(
     vn = report.speed_mps * math.cos(report.heading_rad) + current_ne_mps[0]
     ve = report.speed_mps * math.sin(report.heading_rad) + current_ne_mps[1]
     out: FloatArray = np.column_stack([report.position_ne_m[0] + vn * t, report.position_ne_m[1] + ve * t])
+    return out
+
+
+SLOT_BLEND_S = 15.0
+"""How fast (s, e-folding) a neighbour closes the slot error it was heard with, in G_j (module docstring)."""
+GHOST_MIN_M = 2.0
+"""G_j is kept only where it strays this far from the dead reckoning: nearer, D_j's tube already holds it."""
+
+
+def toward_slot_ne_m(
+    report: NeighbourReport,
+    times_s: FloatArray,
+    dead_reckoned_ne_m: FloatArray,
+    path: Path,
+    formation: FormationState,
+    progress: ProgressState,
+    shift: Callable[[float], float] | None = None,
+    frame: OffsetFrame = OffsetFrame.ALONG_PATH,
+) -> FloatArray | None:
+    """(S, 2) G_j at ``times_s``, where the neighbour is if it flies to its slot; None: within GHOST_MIN_M of D_j.
+
+    ``progress`` is the neighbour's virtual point as its report told it; the
+    slot moves nearly straight over a horizon of seconds, so it is placed at
+    the first and last times and interpolated between.
+    """
+
+    def slot_at(t: float) -> NDArray[np.float64]:
+        ref = slot_reference(path, formation, report.vehicle_id, progress, t, frame=frame, shift=shift)
+        return np.asarray(ref.point_ne_m, dtype=np.float64)
+
+    error = np.asarray(report.position_ne_m) - slot_at(report.t_s)
+    first, last = slot_at(float(times_s[0])), slot_at(float(times_s[-1]))
+    span = float(times_s[-1] - times_s[0])
+    fraction = (times_s - times_s[0]) / span if span > 0.0 else np.zeros_like(times_s)
+    w = np.exp(-np.maximum(times_s - report.t_s, 0.0) / SLOT_BLEND_S)[:, None]
+    out: FloatArray = first + fraction[:, None] * (last - first) + w * error
+    if float(np.hypot(*(out - dead_reckoned_ne_m).T).max()) < GHOST_MIN_M:
+        return None
     return out
 
 
@@ -108,8 +176,10 @@ def predict_neighbours(
     current_ne_mps: tuple[float, float] = (0.0, 0.0),
     max_age_s: float = 60.0,
     frame: OffsetFrame = OffsetFrame.ALONG_PATH,
+    progress: Mapping[int, ProgressState] | None = None,
+    shift: Callable[[float], float] | None = None,
 ) -> tuple[NeighbourPrediction, ...]:
-    """The controller's ``ControlContext.neighbours``: one prediction per neighbour heard within ``max_age_s``.
+    """The controller's ``ControlContext.neighbours``: a prediction per neighbour heard within ``max_age_s``, or two.
 
     sample_times_s: (S,) the tables' sample times after t0_s (s);
     ``sigma_end_m``: the virtual point's progress at the horizon's end,
@@ -117,6 +187,11 @@ def predict_neighbours(
     Without ``path``, ``formation`` and ``sigma_end_m`` every prediction is
     separation only.  Reports older than ``max_age_s`` are dropped: their
     dead reckoning would be guesswork.  This vehicle's own report is skipped.
+    With ``progress`` (each neighbour's virtual point, from the same NAV as
+    its report) and ``path`` and ``formation``, a neighbour whose way to its
+    slot strays from its dead reckoning gets a second, separation-only
+    prediction there (:func:`toward_slot_ne_m`; ``shift``: the slots' shift
+    round the obstacles, as :func:`slot_reference` takes it).
     """
     tau = np.atleast_1d(np.asarray(sample_times_s, dtype=np.float64))
     if tau.ndim != 1 or tau.size == 0 or not np.isfinite(tau).all():
@@ -136,5 +211,17 @@ def predict_neighbours(
             assert path is not None and formation is not None and sigma_end_m is not None
             offset = desired_offset_ne_m(path, formation, own_id, r.vehicle_id, sigma_end_m, t_end, frame)
         positions = dead_reckon_ne_m(r, t0_s + tau, current_ne_mps)
+        theirs = None if progress is None else progress.get(r.vehicle_id)
+        slotted = (
+            toward_slot_ne_m(r, t0_s + tau, positions, path, formation, theirs, shift, frame)
+            if theirs is not None
+            and theirs.t_s == r.t_s
+            and path is not None
+            and formation is not None
+            and formation.index_of(r.vehicle_id) is not None
+            else None
+        )
         out.append(NeighbourPrediction(r.vehicle_id, t0_s, positions, offset, reported_t_s=r.t_s))
+        if slotted is not None:
+            out.append(NeighbourPrediction(r.vehicle_id, t0_s, slotted, None, reported_t_s=r.t_s))
     return tuple(out)

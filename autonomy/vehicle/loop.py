@@ -275,8 +275,14 @@ class VehicleLoop:
         radius = formation_corner_radius_m(corner_radius_m(k, setup.speed_mps), offsets)
         self.path = Path(setup.waypoints_ne_m, radius)
         self.progress = ProgressState(0.0, 0.0, 0.0)
+        # The coordinator repeats its latest MODE in each of its slots while a vehicle is behind: once
+        # every 20 s (every second cycle) a wing that missed one stayed in LOITER for 50 s while the
+        # others flew B, then crossed them to its slot (gen-paper-63-short).  MODE is 27 bits; NAV, MODE
+        # and an obstacle still fit a frame.
+        schedule = modem.schedule
+        rebroadcast_s = max(schedule.cycle_s - schedule.slot_s, schedule.slot_s)
         self.mission: VehicleMission = start_mission(
-            CoordinatorConfig(self.id, frozenset(setup.fleet_ids), setup.spacing_m)
+            CoordinatorConfig(self.id, frozenset(setup.fleet_ids), setup.spacing_m, rebroadcast_s=rebroadcast_s)
         )
         self._mission_pattern = FormationPattern[setup.pattern.name]
         self._t = 0.0
@@ -993,6 +999,7 @@ class VehicleLoop:
         def context() -> ControlContext:
             # Built only when the controller re-plans (every 0.5 s, or on leaving its tube), not every tick.
             horizon_end = t_s + float(tables.sample_times_s[-1])
+            shift = self._shift(t_s) if mode in _PATH_MODES else None
             neighbours = predict_neighbours(
                 self._neighbour_reports.values(),
                 t_s,
@@ -1001,11 +1008,19 @@ class VehicleLoop:
                 self.path,
                 self.formation,
                 self.progress.sigma_at(horizon_end),
+                # Toward their slots only in the modes that follow the path: the slot of LOITER or of the
+                # surfacing is not where a vehicle flies.
+                progress=self._neighbour_progress() if mode in _PATH_MODES else None,
+                shift=None if shift is None else shift.at,
             )
             return ControlContext(self.avoid.obstacles, neighbours, self.avoid.field(est, leg, t_s))
 
         decision, self._command = steer(self.controller, t_s, est, leg, context, self.board)
         return slot.point_ne_m, decision
+
+    def _neighbour_progress(self) -> dict[int, ProgressState]:
+        """Each neighbour's virtual point as its last NAV told it."""
+        return {vid: ProgressState(r.t_s, r.progress_m, r.rate_mps) for vid, r in self._progress_reports.items()}
 
     # ------------------------------------------------------------ 7: tell the fleet
 

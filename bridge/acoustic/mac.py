@@ -14,10 +14,16 @@ vehicles' clock disagreement.  At rate 0 (80 bps, 32-byte frames, 1500 m)
 with a 0.5 s guard a slot is 4.7 s.
 
 The send queue holds what waits for the slot, by priority: MODE, then
-SURFACE, then OBSTACLE, then NAV; a newer NAV replaces an unsent older one
+SURFACE, then NAV, then OBSTACLE; a newer NAV replaces an unsent older one
 (a stale position is worth nothing), and so does a newer MODE (vehicles
 follow the latest sequence only).  Several messages share a frame when they
 fit, highest priority first.
+
+NAV goes before OBSTACLE because a burst of obstacles comes exactly when
+the fleet meets them, and that is when the neighbours' positions matter
+most: with obstacles first, four of them fill a 32-byte frame, and vehicles
+reshaping for a passage went 50 to 80 s unheard and were dead-reckoned into
+each other.  NAV and two obstacles fit a frame, so the obstacles still go.
 """
 
 from __future__ import annotations
@@ -142,7 +148,7 @@ class QueueEvent(StrEnum):
     FULL = "queue_full"
 
 
-_PRIORITY: dict[type, int] = {ModeMessage: 0, SurfaceMessage: 1, ObstacleMessage: 2, NavMessage: 3}
+_PRIORITY: dict[type, int] = {ModeMessage: 0, SurfaceMessage: 1, NavMessage: 2, ObstacleMessage: 3}
 _FRESHEST_ONLY = (NavMessage, ModeMessage)
 
 
