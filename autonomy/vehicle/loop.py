@@ -132,6 +132,8 @@ __all__ = ["VehicleLoop", "VehicleSetup", "VehicleTick"]
 _SUBMERGED_MODES = frozenset({MissionMode.LOITER, MissionMode.A, MissionMode.B, MissionMode.C})
 _STOPPED_MODES = frozenset({MissionMode.IDLE, MissionMode.RECOVERY, MissionMode.ABORT})
 _PATH_MODES = frozenset({MissionMode.A, MissionMode.B, MissionMode.C})
+_RUNNING_MPS = 0.1
+"""A neighbour's virtual point slower than this (m/s) between its NAVs is held: it does not fly to its slot."""
 """Modes in which the formation follows the path, and so shifts round obstacles as one."""
 HOLD_SPEED_MPS = 0.3
 """Below this the slot reference counts as still."""
@@ -300,6 +302,10 @@ class VehicleLoop:
         self._surfacing_vehicle = 0
         self._last_fix_t: float | None = None
         self._progress_reports: dict[int, ProgressReport] = {}
+        # The decision (MODE number) each neighbour's last NAV said it follows, and the progress report
+        # before its last: how fast its virtual point runs.
+        self._followed_by: dict[int, int] = {}
+        self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
         self._end_wait_since: float | None = None
         self._surface_put_off: tuple[float, int] | None = None
@@ -474,7 +480,10 @@ class VehicleLoop:
                 seq = unwrap_seq(msg.mode_seq, self.mission.coordinator.highest_seq)
                 eligible = not msg.health & (NavHealth.ACTUATOR_FAULT | NavHealth.SENSOR_FAULT)
                 self.mission = on_heard(self.mission, src, t_s, seq, eligible)
+                self._followed_by[src] = seq
                 if eligible:
+                    if src in self._progress_reports:
+                        self._progress_before[src] = self._progress_reports[src]
                     self._progress_reports[src] = ProgressReport(src, msg.t_s, msg.progress_m, msg.speed_mps)
                 else:
                     # Aborted or failed: out of the formation, and its progress no longer pulls the fleet's.
@@ -1019,8 +1028,25 @@ class VehicleLoop:
         return slot.point_ne_m, decision
 
     def _neighbour_progress(self) -> dict[int, ProgressState]:
-        """Each neighbour's virtual point as its last NAV told it."""
-        return {vid: ProgressState(r.t_s, r.progress_m, r.rate_mps) for vid, r in self._progress_reports.items()}
+        """Each neighbour's virtual point, at the rate its last two NAVs show, of those that fly to their slots.
+
+        Left out: one that follows another decision (another mode or pattern, so another slot), and one
+        whose virtual point stood still, or whose NAV before its last is too old to tell.  A vehicle held by
+        a lost link keeps the MODE number it follows and circles where it is while its virtual point stands
+        still; taken to fly to that slot, 11 m behind it, it was a phantom that stopped its wing
+        (acoustic-silence)."""
+        mine, out = self._followed_seq(), {}
+        for vid, r in self._progress_reports.items():
+            before = self._progress_before.get(vid)
+            if before is None or self._followed_by.get(vid) != mine:
+                continue
+            dt = r.t_s - before.t_s
+            if not 0.0 < dt <= self.setup.coordination.max_age_s:
+                continue
+            rate = (r.progress_m - before.progress_m) / dt
+            if rate >= _RUNNING_MPS:
+                out[vid] = ProgressState(r.t_s, r.progress_m, min(rate, self.setup.coordination.speed_max_mps))
+        return out
 
     # ------------------------------------------------------------ 7: tell the fleet
 
