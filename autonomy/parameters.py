@@ -61,7 +61,7 @@ def _mpc(name: str, lo: float, hi: float, description: str, unit: str = "") -> P
 
 VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     # the lookup controller (RAS-MPC)
-    _mpc("MPC_RELAX_RHO", 0.0, 0.5, "relaxation: candidates with J <= J* + rho |J*| are acceptable"),
+    _mpc("MPC_RELAX_RHO", 0.0, 0.5, "relaxation: acceptable J <= J* + rho min(abs(J*), median J - J*)"),
     _mpc("MPC_RELAX_FLOOR", 0.0, 100.0, "relaxation floor: absolute slack on J*"),
     _mpc("MPC_TUBE_FLOOR_M", 0.05, 20.0, "tube radius floor beyond the table's own error", "m"),
     _mpc("MPC_TUBE_SIGMA", 0.0, 10.0, "tube radius in estimator sigmas"),

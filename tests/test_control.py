@@ -37,6 +37,7 @@ from autonomy.control.cost import (
     running_state_cost,
     separation_penalty,
 )
+from autonomy.control.mpc import relaxed_window
 from autonomy.lookup.attainable import bin_initial_state, build_bin
 from autonomy.lookup.frames import leg_frame
 from autonomy.lookup.interpolate import kuhn_interpolate
@@ -285,6 +286,22 @@ def test_relaxed_choice_stays_within_rho_of_the_minimum(tables: LookupTables, k:
             assert d.cost <= d.cost_min + rho * abs(d.cost_min) + 1e-9
         x = integrate(x, [d.rpm, d.rudder_rad], 2, 0.05, k, t0_s=t).final
     assert relooks >= 40
+
+
+def test_relaxed_window_is_rho_of_the_minimum_near_the_reference() -> None:
+    J = np.array([50.0, 50.2, 400.0, 900.0, 2000.0])
+    assert relaxed_window(J, 0.01, 0.0) == pytest.approx(0.5)
+
+
+def test_relaxed_window_shrinks_to_rho_of_the_spread_far_from_the_reference() -> None:
+    # 30 m behind its slot the cost-to-go swamps what 4 s of thrust changes: rho |J*| would take in
+    # the slowest command (75 worse) and the nearest-previous rule would hold it.
+    J = np.array([10_417.0, 10_440.0, 10_492.0, 10_900.0, 11_600.0])
+    assert relaxed_window(J, 0.01, 0.0) == pytest.approx(0.01 * (10_492.0 - 10_417.0))
+
+
+def test_relaxed_window_never_falls_below_its_floor() -> None:
+    assert relaxed_window(np.array([3.0, 3.0, 3.0]), 0.01, 0.2) == 0.2
 
 
 def test_relaxed_choice_prefers_the_previous_command_among_near_equals(tables: LookupTables) -> None:

@@ -34,7 +34,8 @@ class MpcConfig(Settings):
     """Tuning of the lookup controllers (AS-MPC and RAS-MPC); every default is the benchmark's.
 
     relax_rho, relax_floor: RAS-MPC's relaxation, every feasible candidate with
-    J <= J* + max(rho |J*|, floor) is acceptable; tube_floor_m and tube_sigma
+    J <= J* + max(rho min(|J*|, median J - J*), floor) is acceptable
+    (:func:`autonomy.control.mpc.relaxed_window`); tube_floor_m and tube_sigma
     size the tube beyond the table's own error; obstacle_margin_m is how far
     beyond d_s the obstacle penalty reaches; separation_min_m is the hard
     inter-vehicle limit, separation_soft_m where its penalty starts;

@@ -15,6 +15,8 @@ RAS-MPC (DESIGN 5.5) adds three things:
 1. relaxed choice: every feasible k with J_k <= J* + max(rho |J*|, floor) is
    acceptable, and of those the one whose first command is nearest the
    previous command is applied (no chattering between near-equal minima);
+   rho |J*| is capped at rho times J's spread (:func:`relaxed_window`), since
+   far from the reference |J*| is cost-to-go no candidate changes;
 2. the loop is closed inside Delta: at every estimator update the observed
    position is compared with the applied candidate's stored trajectory; a
    departure beyond the tube radius (the table's own position error, from
@@ -100,6 +102,7 @@ __all__ = [
     "Timer",
     "evaluate_candidates",
     "relax",
+    "relaxed_window",
     "safe_stop_index",
     "safe_stop_margins_m",
 ]
@@ -722,6 +725,20 @@ class AsMpc:
         )
 
 
+def relaxed_window(J: NDArray[np.float64], rho: float, floor: float) -> float:
+    """How far above J* a candidate is still acceptable to the relaxed choice: rho |J*|, at most rho of J's
+    spread (median J - J*) over ``J`` (the allowed candidates' costs, finite), and at least ``floor``.
+
+    The paper's rho |J*| alone scales with the cost-to-go that no candidate can change: 30 m behind its slot
+    after a surfacing, J* was 10 000 and full thrust beat the slowest command by 75 over a 4 s horizon, so
+    the window (100) took both in and the nearest-to-previous rule held the slowest for 30 s while the
+    vehicle drifted off at 0.3 m/s (gen-legs-46-short).  Near the reference the spread is the larger and
+    the window is the paper's."""
+    j_star = float(J.min())
+    spread = float(np.median(J)) - j_star
+    return max(rho * min(abs(j_star), spread), floor)
+
+
 class RasMpc(AsMpc):
     """Robust AS-MPC: relaxed choice, tube-triggered relookup, current in the table translation."""
 
@@ -737,7 +754,8 @@ class RasMpc(AsMpc):
         plan = self._plan
         if plan is None:
             return int(np.argmin(J))
-        acceptable = np.flatnonzero(j_star + max(self.config.relax_rho * abs(j_star), self.config.relax_floor) >= J)
+        window = relaxed_window(J[allowed], self.config.relax_rho, self.config.relax_floor)
+        acceptable = np.flatnonzero(j_star + window >= J)
         first = costs.cloud.first_command[acceptable]
         k = self.tables.coefficients
         dist = ((first[:, 0] - plan.rpm) / (k.rpm_max - k.rpm_min)) ** 2 + (
