@@ -302,8 +302,8 @@ class VehicleLoop:
         self._surfacing_vehicle = 0
         self._last_fix_t: float | None = None
         self._progress_reports: dict[int, ProgressReport] = {}
-        # The decision (MODE number) each neighbour's last NAV said it follows, and the progress report
-        # before its last: how fast its virtual point runs.
+        # The decision each neighbour's last NAV said it follows (the MODE number as the wire has it,
+        # modulo 256), and the progress report before its last: how fast its virtual point runs.
         self._followed_by: dict[int, int] = {}
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
@@ -480,7 +480,7 @@ class VehicleLoop:
                 seq = unwrap_seq(msg.mode_seq, self.mission.coordinator.highest_seq)
                 eligible = not msg.health & (NavHealth.ACTUATOR_FAULT | NavHealth.SENSOR_FAULT)
                 self.mission = on_heard(self.mission, src, t_s, seq, eligible)
-                self._followed_by[src] = seq
+                self._followed_by[src] = msg.mode_seq
                 if eligible:
                     if src in self._progress_reports:
                         self._progress_before[src] = self._progress_reports[src]
@@ -1035,7 +1035,7 @@ class VehicleLoop:
         a lost link keeps the MODE number it follows and circles where it is while its virtual point stands
         still; taken to fly to that slot, 11 m behind it, it was a phantom that stopped its wing
         (acoustic-silence)."""
-        mine, out = self._followed_seq(), {}
+        mine, out = self._followed_seq() % 256, {}
         for vid, r in self._progress_reports.items():
             before = self._progress_before.get(vid)
             if before is None or self._followed_by.get(vid) != mine:
