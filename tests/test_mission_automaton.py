@@ -256,6 +256,13 @@ def test_end_of_path_all_surface_the_last_to_surface_goes_to_recovery() -> None:
     assert Action(K.BEACON) in actions
 
 
+def test_the_path_ending_before_a_passage_is_decided_or_cleared_ends_the_mission_as_in_a() -> None:
+    # a thin passage beside the path's end: C waited for a gate past the stopped virtual point
+    for waiting in (MissionState(M.B, P.TRANSVERSAL_LINE), MissionState(M.C, P.LONGITUDINAL_LINE)):
+        state, actions = step(waiting, E.PATH_END, CTX)
+        assert (state.mode, state.resume, actions) == (M.D, M.RECOVERY, (Action(K.SURFACE),))
+
+
 def test_operator_loiter_holds_until_resumed() -> None:
     state, _ = step(MissionState(M.B, P.TRANSVERSAL_LINE), E.OPERATOR_LOITER, CTX)
     assert state.mode is M.LOITER and state.operator_hold

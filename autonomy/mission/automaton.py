@@ -481,10 +481,15 @@ def _rows() -> tuple[Transition, ...]:
         T(M.B, E.PASSAGE_WIDE, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         T(M.B, E.PASSAGE_BLOCKED, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         T(M.B, E.PASSAGE_THIN, always, M.C, (_a(K.SET_PATTERN, P.LONGITUDINAL_LINE), _a(K.RESUME_PATH))),
+        # The path can end before B decides or C's passage is cleared (a passage found beside the path's end,
+        # or beyond it): the mission ends there as in A.  C waited for a gate 40 m past the stopped virtual
+        # point until the stall watchdog, while the current drifted the coasting fleet 170 m off the path.
+        T(M.B, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
         # C: pass in a longitudinal line, restore, back to A.
         T(M.C, E.PASSAGE_CLEARED, always, M.C, (_a(K.RESTORE_PATTERN),)),
         T(M.C, E.FORMATION_RESTORED, pattern_restored, M.A, (_a(K.RESUME_PATH),)),
         T(M.C, E.FORMATION_RESTORED, always, M.C),
+        T(M.C, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
         # D: surfaced for communication.
         T(M.D, E.SURFACED, end_and_everyone_surfaced, M.RECOVERY, (_a(K.TRANSMIT), *_RECOVER)),
         T(M.D, E.SURFACED, always, M.D, (_a(K.TRANSMIT),)),
@@ -583,7 +588,6 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.TRANSMIT_DONE,
             E.DIVED,
             E.REJOINED,
-            E.PATH_END,
             E.ALL_SURFACED,
             E.OPERATOR_RESUME,
             E.OPERATOR_RESET,
@@ -606,7 +610,6 @@ IGNORED: Mapping[MissionMode, frozenset[MissionEvent]] = {
             E.TRANSMIT_DONE,
             E.DIVED,
             E.REJOINED,
-            E.PATH_END,
             E.ALL_SURFACED,
             E.OPERATOR_RESUME,
             E.OPERATOR_RESET,

@@ -600,7 +600,7 @@ class VehicleLoop:
                     now[0],
                 )
             )
-        if mode is MissionMode.A and self.progress.sigma_m >= self.path.length_m - 1e-6 and self._arrived(t_s, est):
+        if mode in _PATH_MODES and self.progress.sigma_m >= self.path.length_m - 1e-6 and self._arrived(t_s, est):
             events.append(MissionEvent.PATH_END)
         transmitted = self._surface_at is not None and t_s - self._surface_at >= self.setup.transmit_s
         if mode is MissionMode.D and transmitted and self._last_fix_t is not None:
