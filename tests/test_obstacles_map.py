@@ -79,6 +79,15 @@ def test_a_ping_lands_where_the_pose_and_range_put_it() -> None:
     assert p.t_s.tolist() == [5.0]
 
 
+def test_a_ping_remembers_the_way_it_looked() -> None:
+    # what lies beyond a return, along its look, was never seen (map.py's shadows)
+    p = ping_points(
+        [5.0], [math.radians(30.0)], [20.0], 10.0, 5.0, math.radians(90.0), 0.5, range_std_m=0.1, heading_std_rad=0.01
+    )
+    b = math.radians(120.0)
+    assert p.looks[0] == pytest.approx((math.cos(b), math.sin(b)))
+
+
 def test_pings_without_a_return_are_dropped() -> None:
     p = ping_points(
         [0.0, 1.0, 2.0],

@@ -18,13 +18,16 @@ from numpy.typing import NDArray
 from autonomy.obstacles.map import (
     ObstacleMap,
     ObstacleMapConfig,
+    body_direction,
     cell_keys,
     one_round_obstacle,
     own_circle,
+    shadow_circles,
     thin_by_cell,
 )
 from autonomy.obstacles.passage import PassageWidth, passages_along
 from autonomy.obstacles.points import WorldPoints
+from autonomy.obstacles.welzl import EnclosingCircle
 from autonomy.records import CircleObstacle, Estimate
 from vehicle_model.sensors import RangeFinder, RangeFinderConfig
 from vehicle_model.state import PSI, STATE_SIZE, X, Y
@@ -160,6 +163,40 @@ def test_a_gap_between_two_walls_reads_as_a_passage_for_a_line(gap_map: Obstacle
     ids = [o.obstacle_id for o in gap_map.obstacles()]
     assert all(ids[p.first] != ids[p.second] for p in found)
     assert all(abs(p.geometry.gate_mid_ne_m[1] - 3.0) < GAP_M / 2.0 for p in found)
+
+
+def test_a_wall_seen_from_one_side_is_backed_behind_its_face_and_claims_no_more_water_in_front(
+    gap_map: ObstacleMap,
+) -> None:
+    bare = ObstacleMap(ObstacleMapConfig(safety_m=D_S, shadow_parts=0))
+    fly(bare, World((WALL_A, WALL_B)), (20.0, 0.0), 50.0, seed=1)
+    front = min(o.center_ne_m[0] - o.radius_m for o in gap_map.obstacles())
+    assert front == min(o.center_ne_m[0] - o.radius_m for o in bare.obstacles())
+    # behind the 3 m thick face (north 100 to 103), what was never seen is kept clear of too
+    assert max(o.center_ne_m[0] + o.radius_m for o in gap_map.obstacles()) > 100.0 + 3.0 * R_PART
+
+
+def test_the_body_behind_a_face_lies_along_its_normal_on_the_side_the_looks_went() -> None:
+    face = np.column_stack((np.full(5, 100.0), np.linspace(0.0, 5.0, 5)))  # along east, at north 100
+    oblique = 5 * np.array([math.cos(0.6), math.sin(0.6)])  # looking north-east at it
+    assert body_direction(face, oblique) == pytest.approx((1.0, 0.0))
+    assert body_direction(face, -oblique) == pytest.approx((-1.0, 0.0))
+
+
+def test_nothing_is_known_behind_a_face_seen_from_both_sides_or_edge_on() -> None:
+    face = np.column_stack((np.full(5, 100.0), np.linspace(0.0, 5.0, 5)))
+    assert body_direction(face, np.array([3.0, 0.0]) + np.array([-3.0, 0.0])) is None
+    assert body_direction(face, np.array([0.0, 5.0])) is None
+    assert body_direction(face, None) is None
+
+
+def test_the_shadows_are_the_parts_own_size_stacked_a_radius_apart_behind_it() -> None:
+    part = EnclosingCircle((100.0, 2.0), 4.0)
+    assert shadow_circles(part, (1.0, 0.0), 2) == (
+        EnclosingCircle((104.0, 2.0), 4.0),
+        EnclosingCircle((108.0, 2.0), 4.0),
+    )
+    assert shadow_circles(part, None, 2) == () and shadow_circles(part, (1.0, 0.0), 0) == ()
 
 
 # ---------------------------------------------------------------- a round rock

@@ -111,6 +111,7 @@ __all__ = [
     "ObstacleMapConfig",
     "ObstacleSighting",
     "angular_coverage",
+    "body_direction",
     "cell_keys",
     "combine_confidence",
     "fuse_circles",
@@ -118,6 +119,7 @@ __all__ = [
     "one_round_obstacle",
     "own_circle",
     "part_circles",
+    "shadow_circles",
     "thin_by_cell",
 ]
 
@@ -181,6 +183,9 @@ class ObstacleMapConfig:
             gain little under the k sigma every circle carries, and cost
             circles (a 200 m wall is 35 to 50 of them) in the controller,
             the passages and the flight log.
+        shadow_parts: how many circles of a part's size each part of a face
+            seen from one side gets stacked behind it, where its body lies
+            (:func:`shadow_circles`, :func:`body_direction`); 0: none.
     """
 
     safety_m: float
@@ -199,6 +204,7 @@ class ObstacleMapConfig:
     fit_max_radius_m: float = 100.0
     fit_max_rms_m: float = 1.0
     part_max_radius_m: float = 4.0
+    shadow_parts: int = 2
 
     def __post_init__(self) -> None:
         _positive("safety_m", self.safety_m, allow_zero=True)
@@ -214,6 +220,8 @@ class ObstacleMapConfig:
         _positive("fit_max_radius_m", self.fit_max_radius_m)
         _positive("fit_max_rms_m", self.fit_max_rms_m)
         _positive("part_max_radius_m", self.part_max_radius_m)
+        if self.shadow_parts < 0:
+            raise InputError(f"ObstacleMapConfig.shadow_parts: expected >= 0, got {self.shadow_parts}")
         if self.min_cluster_points < 1:
             raise InputError(f"ObstacleMapConfig.min_cluster_points: expected >= 1, got {self.min_cluster_points}")
         if self.neighbour_perimeter_points < 3:
@@ -493,6 +501,59 @@ def part_circles(
     return bare, holding_points(bare, points_ne_m, sigma_m, inflation_sigmas)
 
 
+def body_direction(points_ne_m: FloatArray, look_sum: FloatArray | None) -> tuple[float, float] | None:
+    """The unit direction (north, east) in which a face's body lies behind its returns; None: not known.
+
+    ``look_sum`` is the sum of the unit looks (vehicle to point) of the
+    returns.  The face's own normal (across the principal axis of its
+    points) turned to point along the looks, where the points show a face
+    (two or more, spread along a line); else the mean look itself.  None
+    where the looks cancel (seen from both sides: a wall's two faces) or run
+    along the face (seen edge on): then nothing is known to lie behind.
+    """
+    if look_sum is None:
+        return None
+    norm = float(np.hypot(*look_sum))
+    if norm < 1e-9:
+        return None
+    look = np.asarray(look_sum, dtype=np.float64) / norm
+    if points_ne_m.shape[0] >= 2:
+        d = points_ne_m - points_ne_m.mean(axis=0)
+        _, s, vt = np.linalg.svd(d, full_matrices=False)
+        if s[0] > 1e-6 and (s.shape[0] < 2 or s[1] < 0.5 * s[0]):
+            normal = np.array([-vt[0, 1], vt[0, 0]])
+            along_look = float(normal @ look)
+            if abs(along_look) < _EDGE_ON:
+                return None
+            n = normal if along_look > 0.0 else -normal
+            return float(n[0]), float(n[1])
+    return float(look[0]), float(look[1])
+
+
+_EDGE_ON = 0.1
+"""|cos| between a face's normal and the looks at it below which it was seen edge on: no side is known."""
+
+
+def shadow_circles(
+    part: EnclosingCircle, direction: tuple[float, float] | None, count: int
+) -> tuple[EnclosingCircle, ...]:
+    """``count`` circles of the part's radius stacked behind it along ``direction``, each a radius further on.
+
+    A face seen from one side is mapped as parts along the returns; the body
+    behind them was never seen, and to the controller it was open water: a
+    safe stop took a drift end 10 m inside a rock for clear water 20 m out
+    and drove through the face into it (gen-blocked_gap-200-short).  The
+    shadows claim what lies behind the face, and no more across it than the
+    part itself: a passage beside the face narrows by nothing.
+    """
+    if direction is None or count <= 0:
+        return ()
+    (cx, cy), r = part.center_ne_m, part.radius_m
+    return tuple(
+        EnclosingCircle((cx + j * r * direction[0], cy + j * r * direction[1]), r) for j in range(1, count + 1)
+    )
+
+
 def _hull(points: FloatArray, sigma: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The points (and sigmas) on the convex hull: the only ones that can shape the enclosing circle."""
     if points.shape[0] <= 3:
@@ -539,6 +600,10 @@ class _Track:
     """The own points thinned per cell of the part grid (:func:`thin_by_cell`), with their sigmas and cells."""
     cell_sigma: FloatArray = field(default_factory=lambda: np.empty(0))
     cell_keys: NDArray[np.int64] = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    cell_look: dict[int, FloatArray] = field(default_factory=dict)
+    """Cell -> the sum of the unit looks (vehicle to point) of every own return that fell in it."""
+    cell_shadows: dict[int, tuple[EnclosingCircle, ...]] = field(default_factory=dict)
+    """Cell -> the circles behind its part, where the face's unseen body lies (:func:`shadow_circles`)."""
     dirty: set[int] = field(default_factory=set)
     """Cells whose points changed since their part was last computed."""
     own_parts: dict[int, tuple[EnclosingCircle, EnclosingCircle]] = field(default_factory=dict)
@@ -853,6 +918,8 @@ class ObstacleMap:
             target.own_points = np.concatenate([target.own_points, other.own_points])
             target.own_sigma = np.concatenate([target.own_sigma, other.own_sigma])
             self._add_to_cells(target, other.cell_points, other.cell_sigma)
+            for cell, look in other.cell_look.items():
+                target.cell_look[cell] = target.cell_look.get(cell, np.zeros(2)) + look
             target.part_ids = {**other.part_ids, **target.part_ids}
             target.own_sightings += other.own_sightings
             for key, report in other.heard.items():
@@ -875,17 +942,23 @@ class ObstacleMap:
         # paper-fig6): the own circle, a function of the hull alone, is then the same and not refitted.
         same = np.array_equal(hull, track.own_points) and np.array_equal(hull_sigma, track.own_sigma)
         track.own_points, track.own_sigma = hull, hull_sigma
-        self._add_to_cells(track, cluster.points_ne_m, cluster.sigma_m)
+        self._add_to_cells(track, cluster.points_ne_m, cluster.sigma_m, cluster.looks)
         track.sightings += 1
         track.own_sightings += 1
         track.last_seen_t_s = max(track.last_seen_t_s, t_s)
         self._refit(track, own_unchanged=same)
 
-    def _add_to_cells(self, track: _Track, points: FloatArray, sigma: FloatArray) -> None:
-        """Union points into the track's per-cell store, re-thinning only the cells they fall in."""
+    def _add_to_cells(
+        self, track: _Track, points: FloatArray, sigma: FloatArray, looks: FloatArray | None = None
+    ) -> None:
+        """Union points into the track's per-cell store, re-thinning only the cells they fall in; sum their looks."""
         if points.shape[0] == 0:
             return
         keys = cell_keys(points, self.config.part_cell_m)
+        if looks is not None:
+            for key in np.unique(keys):
+                add = looks[keys == key].sum(axis=0)
+                track.cell_look[int(key)] = track.cell_look.get(int(key), np.zeros(2)) + add
         touched = np.isin(track.cell_keys, keys)
         p, s, k = thin_by_cell(
             np.concatenate([track.cell_points[touched], points]),
@@ -912,6 +985,8 @@ class ObstacleMap:
         for key in sorted(track.dirty):
             inside = track.cell_keys == key
             track.own_parts[key] = part_circles(track.cell_points[inside], track.cell_sigma[inside], k)
+            direction = body_direction(track.cell_points[inside], track.cell_look.get(key))
+            track.cell_shadows[key] = shadow_circles(track.own_parts[key][1], direction, c.shadow_parts)
         track.dirty.clear()
         own = [keep for _, (_, keep) in sorted(track.own_parts.items())]
         heard = [
@@ -919,7 +994,8 @@ class ObstacleMap:
             for _, r in sorted(track.heard.items())
             if self._part_sized(r.radius_m) and not any(p.contains(np.array(r.center_ne_m))[0] for p in own)
         ]
-        track.parts = (*own, *heard)
+        shadows = [circle for _, behind in sorted(track.cell_shadows.items()) for circle in behind]
+        track.parts = (*own, *heard, *shadows)
 
     def _refit(self, track: _Track, own_unchanged: bool = False) -> None:
         """The own points' circle (fitted or enclosing), then the keep-clear circle fused with the neighbours'.
@@ -1114,8 +1190,9 @@ def _concat(a: WorldPoints, b: WorldPoints) -> WorldPoints:
         np.concatenate([a.t_s, b.t_s]),
         np.concatenate([a.points_ne_m, b.points_ne_m]),
         np.concatenate([a.sigma_m, b.sigma_m]),
+        np.concatenate([a.looks, b.looks]),
     )
 
 
 def _select(p: WorldPoints, which: NDArray[np.bool_] | NDArray[np.intp]) -> WorldPoints:
-    return WorldPoints(p.t_s[which], p.points_ne_m[which], p.sigma_m[which])
+    return WorldPoints(p.t_s[which], p.points_ne_m[which], p.sigma_m[which], p.looks[which])

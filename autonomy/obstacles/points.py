@@ -43,15 +43,24 @@ class WorldPoints:
     """Range-finder returns in the world frame.
 
     ``t_s`` (N,) ping times; ``points_ne_m`` (N, 2) positions ``(north,
-    east)`` [m]; ``sigma_m`` (N,) 1-sigma isotropic uncertainty [m].
+    east)`` [m]; ``sigma_m`` (N,) 1-sigma isotropic uncertainty [m];
+    ``look_ne`` (N, 2) the unit direction each ping looked in, from the
+    vehicle to the point (None: not known, as for points that came from
+    elsewhere).  What lies beyond a return along its look was not seen.
     """
 
     t_s: FloatArray
     points_ne_m: FloatArray
     sigma_m: FloatArray
+    look_ne: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
+
+    @property
+    def looks(self) -> FloatArray:
+        """(N, 2) ``look_ne``, zeros where it is not known."""
+        return np.zeros((len(self), 2)) if self.look_ne is None else self.look_ne
 
     @staticmethod
     def empty() -> WorldPoints:
@@ -111,7 +120,7 @@ def ping_points(
     b = psi_b[hit] + beta_b[hit]
     points = np.column_stack((x_b[hit] + r * np.cos(b), y_b[hit] + r * np.sin(b)))
     sigma = np.sqrt(std_b[hit] ** 2 + range_std_m**2 + (r * heading_std_rad) ** 2)
-    return WorldPoints(t[hit], points, sigma)
+    return WorldPoints(t[hit], points, sigma, np.column_stack((np.cos(b), np.sin(b))))
 
 
 class PingBuffer:
