@@ -150,6 +150,15 @@ def test_a_follower_acts_on_its_own_passage_decision_without_broadcasting_it() -
     assert out.broadcast is None
 
 
+def test_a_follower_at_the_paths_end_surfaces_without_waiting_for_the_coordinator() -> None:
+    # the coordinator's MODE D stops once it is up: one that missed it was left loitering submerged
+    fleet = started()
+    assert fleet.modes()[2] is MissionMode.A
+    out = on_event(fleet.vehicles[2], E.PATH_END, fleet.ctx(2), fleet.t_s)
+    assert out.mission.automaton.mode is MissionMode.D and out.broadcast is None
+    assert any(a.kind is ActionKind.SURFACE for a in out.actions)
+
+
 def test_the_coordinators_passage_decision_confirms_the_anticipated_one_without_actions() -> None:
     fleet = started()
     fleet.fleet_event(E.OBSTACLE_IN_RANGE)

@@ -178,6 +178,7 @@ ANTICIPATED_EVENTS: frozenset[MissionEvent] = frozenset(
         MissionEvent.PASSAGE_BLOCKED,
         MissionEvent.SURFACE_DUE,
         MissionEvent.REJOINED,
+        MissionEvent.PATH_END,
     }
 )
 """Fleet events every vehicle raises from the same data at the same time, and acts on without waiting.
@@ -196,6 +197,13 @@ coordinator's MODE frame under 30 % loss left a vehicle flying on in A for
 half a minute into a fleet that had stopped in LOITER, and into one of it.
 A rejoin likewise: each vehicle that hears the surfaced one's SURFACE DONE
 goes on at once, and one that missed it follows the coordinator's MODE.
+
+The path's end: every vehicle's virtual point stops at the same place
+(END_RUN_M past the last waypoint), and each judges the arrival from what
+it heard.  The coordinator's MODE D is repeated only until it is up, and
+then the surface cuts it off the link: a vehicle that missed it coasted at
+its stopped slot until the silence held it in LOITER, submerged, for the
+rest of the mission (5 of 145 generated missions).
 """
 
 
