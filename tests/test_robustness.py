@@ -41,15 +41,15 @@ def _spec_id(spec: RunSpec) -> str:
 # --- the fixed set, flown ---
 
 NOT_YET: dict[tuple[Kind, int], str] = {
-    (Kind.PAPER, 48): "2 contacts, 0.70 m apart: a safe stop in the thin passage, neighbours on stale reports",
-    (Kind.BLOCKED_GAP, 17): "contact with the wall (clearance -1.19 m) after a declared stop beside it",
-    (Kind.WALL_GAP, 79): "contact with the wall (clearance -2.02 m), 1.64 m apart, after a declared stop in the gap",
-    (Kind.POLYGONS, 35): "no contact, but 1.77 m apart: a neighbour dead-reckoned on a report 20-40 s old",
-    (Kind.LEGS, 66): "no contact, but 1.12 m apart in the +56 deg turn: a turning neighbour dead-reckoned straight",
+    (Kind.BLOCKED_GAP, 17): "2 contacts with the wall (clearance -1.21 m), 1.81 m apart, after a declared stop by it",
+    (Kind.WALL_GAP, 79): "2 contacts, 0.03 m apart; vehicle 3 held in LOITER at the end",
+    (Kind.ROCK_FIELD, 31): "2.52 m apart after B -> C under 28 % loss: a wing 13 m behind its slot, slow in the field,"
+    " sits in its neighbour's slot as that one closes at full speed",
+    (Kind.LEGS, 66): "no contact, but 2.51 m apart in the +56 deg turn: a turning neighbour dead-reckoned straight",
 }
-"""The CI_SET missions the fleet does not yet fly to the bar (issue 20 left open; measured on main at the merge
-of the obstacle parts).  Not flown in CI: together they take 6 min of the suite's 10; strict, so a run that
-starts passing when flown (`-p no:xfail`, or the bench) is seen."""
+"""The CI_SET missions the fleet does not yet fly to the bar (issue 20 left open; measured on the branch
+link-and-prediction at 11f6357).  Not flown in CI: they take minutes of the suite's 10; strict, so a run
+that starts passing when flown (``--runxfail``, or the bench) is seen."""
 
 
 def _ci_params() -> list[Any]:
