@@ -686,7 +686,10 @@ def test_after_the_coordinators_crash_the_next_id_issues_the_decisions(
     before = max(seq for t, _, seq in modes_3 if t < crash_s)
     after = [(t, mode, seq) for t, mode, seq in modes_3 if t > crash_s]
     assert [mode for _, mode, _ in after] == ["D", "RECOVERY"]
-    assert all(t > crash_s + 90.0 and seq > before for t, _, seq in after)  # past the liveness timeout, seq continued
+    # D at the path's end is each vehicle's own (anticipated); the RECOVERY it follows is the next id's decision,
+    # past the liveness timeout, the sequence continued
+    (recovery_t, _, recovery_seq) = after[1]
+    assert recovery_t > crash_s + 90.0 and recovery_seq > before
     assert summary["final_modes"] == {"1": None, "2": "RECOVERY", "3": "RECOVERY"}
     assert summary["reached_goal"] is False  # vehicle 1 never got there
 
