@@ -52,12 +52,21 @@ link-and-prediction at 11f6357).  Not flown in CI: they take minutes of the suit
 that starts passing when flown (``--runxfail``, or the bench) is seen."""
 
 
+FLOWN_ELSEWHERE: dict[tuple[Kind, int], str] = {
+    (Kind.PAPER, 48): "flies to the bar (--runxfail at 11f6357); not flown here: the suite's 10 minutes",
+    (Kind.POLYGONS, 35): "flies to the bar (--runxfail at 11f6357); not flown here: the suite's 10 minutes",
+}
+"""CI_SET missions that fly to the bar but are left to the bench: flown as well, the suite took 10 min 29 s."""
+
+
 def _ci_params() -> list[Any]:
     out = []
     for spec in CI_SET:
         assert spec.kind is not None
         why = NOT_YET.get((spec.kind, spec.seed))
         marks = () if why is None else (pytest.mark.xfail(strict=True, run=False, reason=why),)
+        if (spec.kind, spec.seed) in FLOWN_ELSEWHERE:
+            marks = (pytest.mark.skip(reason=FLOWN_ELSEWHERE[(spec.kind, spec.seed)]),)
         out.append(pytest.param(spec, id=_spec_id(spec), marks=marks))
     return out
 
