@@ -47,14 +47,14 @@ NOT_YET: dict[tuple[Kind, int], str] = {
     " sits in its neighbour's slot as that one closes at full speed",
     (Kind.LEGS, 66): "no contact, but 2.51 m apart in the +56 deg turn: a turning neighbour dead-reckoned straight",
 }
-"""The CI_SET missions the fleet does not yet fly to the bar (issue 20 left open; measured on the branch
-link-and-prediction at 11f6357).  Not flown in CI: they take minutes of the suite's 10; strict, so a run
-that starts passing when flown (``--runxfail``, or the bench) is seen."""
+"""The CI_SET missions the fleet does not yet fly to the bar (issue 20 left open; measured at c31176c, the
+code of the branch link-and-prediction on main).  Not flown in CI: they take minutes of the suite's 10;
+strict, so a run that starts passing when flown (``--runxfail``, or the bench) is seen."""
 
 
 FLOWN_ELSEWHERE: dict[tuple[Kind, int], str] = {
-    (Kind.PAPER, 48): "flies to the bar (--runxfail at 11f6357); not flown here: the suite's 10 minutes",
-    (Kind.POLYGONS, 35): "flies to the bar (--runxfail at 11f6357); not flown here: the suite's 10 minutes",
+    (Kind.PAPER, 48): "flies to the bar (--runxfail at c31176c); not flown here: the suite's 10 minutes",
+    (Kind.POLYGONS, 35): "flies to the bar (--runxfail at c31176c); not flown here: the suite's 10 minutes",
 }
 """CI_SET missions that fly to the bar but are left to the bench: flown as well, the suite took 10 min 29 s."""
 
