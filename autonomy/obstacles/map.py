@@ -956,9 +956,11 @@ class ObstacleMap:
             return
         keys = cell_keys(points, self.config.part_cell_m)
         if looks is not None:
-            for key in np.unique(keys):
-                add = looks[keys == key].sum(axis=0)
-                track.cell_look[int(key)] = track.cell_look.get(int(key), np.zeros(2)) + add
+            cells, which = np.unique(keys, return_inverse=True)
+            sums = np.zeros((cells.shape[0], 2))
+            np.add.at(sums, which, looks)
+            for key, add in zip(cells.tolist(), sums, strict=True):
+                track.cell_look[key] = track.cell_look.get(key, np.zeros(2)) + add
         touched = np.isin(track.cell_keys, keys)
         p, s, k = thin_by_cell(
             np.concatenate([track.cell_points[touched], points]),

@@ -90,6 +90,7 @@ from autonomy.mission import (
     unwrap_seq,
 )
 from autonomy.mission.automaton import assembling
+from autonomy.mission.coordinator import MODE_SEQ_MODULO
 from autonomy.obstacles.corridor import LateralShift
 from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
@@ -132,9 +133,9 @@ __all__ = ["VehicleLoop", "VehicleSetup", "VehicleTick"]
 _SUBMERGED_MODES = frozenset({MissionMode.LOITER, MissionMode.A, MissionMode.B, MissionMode.C})
 _STOPPED_MODES = frozenset({MissionMode.IDLE, MissionMode.RECOVERY, MissionMode.ABORT})
 _PATH_MODES = frozenset({MissionMode.A, MissionMode.B, MissionMode.C})
+"""Modes in which the formation follows the path, and so shifts round obstacles as one."""
 _RUNNING_MPS = 0.1
 """A neighbour's virtual point slower than this (m/s) between its NAVs is held: it does not fly to its slot."""
-"""Modes in which the formation follows the path, and so shifts round obstacles as one."""
 HOLD_SPEED_MPS = 0.3
 """Below this the slot reference counts as still."""
 HOLD_RADIUS_M = 5.0
@@ -302,9 +303,7 @@ class VehicleLoop:
         self._surfacing_vehicle = 0
         self._last_fix_t: float | None = None
         self._progress_reports: dict[int, ProgressReport] = {}
-        # The decision each neighbour's last NAV said it follows (the MODE number as the wire has it,
-        # modulo 256), and the progress report before its last: how fast its virtual point runs.
-        self._followed_by: dict[int, int] = {}
+        # Each neighbour's progress report before its last: how fast its virtual point runs.
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
         self._end_wait_since: float | None = None
@@ -480,7 +479,6 @@ class VehicleLoop:
                 seq = unwrap_seq(msg.mode_seq, self.mission.coordinator.highest_seq)
                 eligible = not msg.health & (NavHealth.ACTUATOR_FAULT | NavHealth.SENSOR_FAULT)
                 self.mission = on_heard(self.mission, src, t_s, seq, eligible)
-                self._followed_by[src] = msg.mode_seq
                 if eligible:
                     if src in self._progress_reports:
                         self._progress_before[src] = self._progress_reports[src]
@@ -1035,10 +1033,13 @@ class VehicleLoop:
         a lost link keeps the MODE number it follows and circles where it is while its virtual point stands
         still; taken to fly to that slot, 11 m behind it, it was a phantom that stopped its wing
         (acoustic-silence)."""
-        mine, out = self._followed_seq() % 256, {}
+        # The coordinator's record keeps the MODE number each neighbour's NAVs said it follows; compared
+        # as the wire carries it (a NAV's 0, no decision yet, unwraps to 256).
+        mine, out = self._followed_seq() % MODE_SEQ_MODULO, {}
         for vid, r in self._progress_reports.items():
             before = self._progress_before.get(vid)
-            if before is None or self._followed_by.get(vid) != mine:
+            theirs = self.mission.coordinator.neighbour(vid)
+            if before is None or theirs is None or theirs.mode_seq % MODE_SEQ_MODULO != mine:
                 continue
             dt = r.t_s - before.t_s
             if not 0.0 < dt <= self.setup.coordination.max_age_s:
