@@ -466,7 +466,6 @@ def _rows() -> tuple[Transition, ...]:
         T(M.A, E.SURFACE_DUE, is_subject, M.D, (_a(K.SURFACE),), Effect.BEGIN_SURFACING),
         T(M.A, E.SURFACE_DUE, another_is_subject, M.LOITER, (_a(K.LOITER_HERE),), Effect.BEGIN_SURFACING),
         T(M.A, E.SURFACE_DUE, always, M.A),
-        T(M.A, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
         # The failsafes (autonomy/vehicle/failsafe.py): a fix on the estimator's behalf, a lost link.
         T(M.A, E.FIX_NEEDED, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_FIX),
         # The lost link's hold is the link's to end, the operator's the operator's: each release lifts its own.
@@ -489,15 +488,10 @@ def _rows() -> tuple[Transition, ...]:
         T(M.B, E.PASSAGE_WIDE, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         T(M.B, E.PASSAGE_BLOCKED, always, M.A, (_a(K.RESTORE_PATTERN), _a(K.RESUME_PATH))),
         T(M.B, E.PASSAGE_THIN, always, M.C, (_a(K.SET_PATTERN, P.LONGITUDINAL_LINE), _a(K.RESUME_PATH))),
-        # The path can end before B decides or C's passage is cleared (a passage found beside the path's end,
-        # or beyond it): the mission ends there as in A.  C waited for a gate 40 m past the stopped virtual
-        # point until the stall watchdog, while the current drifted the coasting fleet 170 m off the path.
-        T(M.B, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
         # C: pass in a longitudinal line, restore, back to A.
         T(M.C, E.PASSAGE_CLEARED, always, M.C, (_a(K.RESTORE_PATTERN),)),
         T(M.C, E.FORMATION_RESTORED, pattern_restored, M.A, (_a(K.RESUME_PATH),)),
         T(M.C, E.FORMATION_RESTORED, always, M.C),
-        T(M.C, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END),
         # D: surfaced for communication.
         T(M.D, E.SURFACED, end_and_everyone_surfaced, M.RECOVERY, (_a(K.TRANSMIT), *_RECOVER)),
         T(M.D, E.SURFACED, always, M.D, (_a(K.TRANSMIT),)),
@@ -514,6 +508,11 @@ def _rows() -> tuple[Transition, ...]:
         T(M.RECOVERY, E.OPERATOR_RESET, always, M.RECOVERY),
     ]
     for mode in (M.A, M.B, M.C):
+        # The path's end ends the mission in B and C as in A: the path can end before B decides or C's passage
+        # is cleared (a passage found beside the path's end, or beyond it).  C waited for a gate 40 m past the
+        # stopped virtual point until the stall watchdog, while the current drifted the coasting fleet 170 m
+        # off the path.
+        rows.append(T(mode, E.PATH_END, always, M.D, (_a(K.SURFACE),), Effect.BEGIN_END))
         rows.append(T(mode, E.OPERATOR_LOITER, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.OPERATOR_HOLD))
         rows.append(T(mode, E.LINK_LOST, always, M.LOITER, (_a(K.LOITER_HERE),), Effect.LINK_HOLD))
     for mode in (M.LOITER, M.A, M.B, M.C):
