@@ -26,6 +26,7 @@ from autonomy.formation import (
     slot_reference,
     step_progress,
 )
+from autonomy.formation.reference import end_shortfall_m
 from bridge.errors import InputError
 
 SQUARE = ((0.0, 0.0), (100.0, 0.0), (100.0, 100.0))  # north, then 90 deg to starboard (east)
@@ -180,3 +181,16 @@ def test_the_virtual_point_stops_at_the_end_of_the_path() -> None:
 def test_progress_time_may_not_go_back() -> None:
     with pytest.raises(InputError, match="not go back"):
         step_progress(ProgressState(10.0, 0.0, 1.5), 5.0, 1.5, [], CoordinationConfig())
+
+
+# ---------------------------------------------------------------- the path's end
+
+
+def test_a_vehicle_on_its_end_slot_or_past_it_on_that_line_falls_short_by_nothing() -> None:
+    # TURN ends at (100, 100) heading east; a slot 10 m behind and 5 m to starboard (south)
+    assert end_shortfall_m(TURN, 95.0, 90.0, (-10.0, 5.0)) == pytest.approx(0.0, abs=1e-9)
+    assert end_shortfall_m(TURN, 95.0, 130.0, (-10.0, 5.0)) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_vehicle_short_along_and_off_to_one_side_falls_short_by_both() -> None:
+    assert end_shortfall_m(TURN, 115.0, 70.0, (-10.0, 5.0)) == pytest.approx(math.hypot(20.0, 20.0))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 import pytest
@@ -58,6 +59,24 @@ def test_a_neighbour_closing_at_its_reported_speed_is_counted_where_it_will_be(l
     _hear(loop, 1, 0.0, _on_slot(loop, 1, 0.0))
     _hear(loop, 3, 0.0, _on_slot(loop, 3, 0.0, short_m=3 * ARRIVAL_SLACK_M), speed_mps=1.5)
     assert loop._short_of_end_m(30.0, _estimate(30.0, _on_slot(loop, 2, 30.0))) == {}
+
+
+def test_a_vehicle_level_with_the_end_but_off_to_one_side_holds_it_back(loop: VehicleLoop) -> None:
+    """Round a wall 50 m to port, its projection on the path has come as far as its slot's."""
+    _hear(loop, 1, 0.0, _on_slot(loop, 1, 0.0))
+    slot = _on_slot(loop, 3, 0.0)
+    heading = loop.path.leg_headings_rad[-1]
+    aside = (slot[0] + 3 * ARRIVAL_SLACK_M * math.sin(heading), slot[1] - 3 * ARRIVAL_SLACK_M * math.cos(heading))
+    _hear(loop, 3, 0.0, aside)
+    assert loop._short_of_end_m(1.0, _estimate(1.0, _on_slot(loop, 2, 1.0))).keys() == {3}
+
+
+def test_a_vehicle_past_the_end_on_its_slot_line_has_arrived(loop: VehicleLoop) -> None:
+    """The formation flies on past the last waypoint until D reaches it."""
+    heading = loop.path.leg_headings_rad[-1]
+    slot = _on_slot(loop, 2, 1.0)
+    past = (slot[0] + 3 * ARRIVAL_SLACK_M * math.cos(heading), slot[1] + 3 * ARRIVAL_SLACK_M * math.sin(heading))
+    assert 2 not in loop._short_of_end_m(1.0, _estimate(1.0, past))
 
 
 def test_this_vehicle_short_of_the_end_holds_it_back(loop: VehicleLoop) -> None:

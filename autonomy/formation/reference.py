@@ -72,6 +72,7 @@ __all__ = [
     "consensus_error_m",
     "coordinated_speed_mps",
     "dead_reckon_progress_m",
+    "end_shortfall_m",
     "formation_corner_radius_m",
     "measured_progress_m",
     "offset_to_ne_m",
@@ -416,6 +417,24 @@ def measured_progress_m(path: Path, x_m: float, y_m: float, along_offset_m: floa
         last = path.n_legs - 1
         sigma = path.length_m + max(0.0, path.point_along_m(last, x_m, y_m) - path.leg_length_m(last))
     return sigma - along_offset_m
+
+
+def end_shortfall_m(path: Path, x_m: float, y_m: float, offset_m: Offset) -> float:
+    """How far (m) a vehicle at (x, y) is from its slot at the path's end: along short of it, and across.
+
+    hypot(max(L - progress, 0), cross - c): past the end along the path
+    counts as there (the formation flies on), but off to one side does not.
+    A vehicle round a wall 50 m to port is short of the end however far its
+    projection has come (gen-blocked_gap-129-short: one surfaced there).
+    The cross distance is taken from the last leg's line beyond the end.
+    """
+    along, cross_offset = offset_m
+    progress = measured_progress_m(path, x_m, y_m, along)
+    s = min(max(path.project_sigma_m(x_m, y_m), 0.0), path.length_m)
+    base = path_point_ne_m(path, s)
+    psi = path_heading_rad(path, s)
+    cross = -(x_m - base[0]) * math.sin(psi) + (y_m - base[1]) * math.cos(psi)  # + to starboard, as the slots
+    return math.hypot(max(path.length_m - progress, 0.0), cross - cross_offset)
 
 
 def step_progress(

@@ -64,6 +64,7 @@ from autonomy.formation import (
 )
 from autonomy.formation.patterns import slot_offsets
 from autonomy.formation.reference import (
+    end_shortfall_m,
     formation_corner_radius_m,
     measured_progress_m,
     path_heading_rad,
@@ -143,7 +144,7 @@ HOLD_RADIUS_M = 5.0
 SURFACE_DRIFT_S = 120.0
 """How long a surfacing leaves a vehicle adrift: down to the surface, the fix and the data, back down."""
 ARRIVAL_SLACK_M = 15.0
-"""At the path's end a vehicle whose position puts it within this of the last waypoint has arrived."""
+"""At the path's end a vehicle whose position puts it within this of its slot there has arrived."""
 END_RUN_M = 40.0
 """How far past the last waypoint the virtual point runs before it stops."""
 END_DECELERATION_MPS2 = 0.03
@@ -235,8 +236,8 @@ class VehicleSetup:
     stall_progress_m: float = 5.0
     arrival_wait_s: float = 120.0
     """At the path's end, how long the fleet waits for a vehicle still short of it before D (the
-    surfacing) goes on without it, saying which; a vehicle is short while the progress its position
-    implies is more than ARRIVAL_SLACK_M short of the last waypoint."""
+    surfacing) goes on without it, saying which; a vehicle is short while its position is more than
+    ARRIVAL_SLACK_M from its slot at the path's end, short of it along the path or off to one side."""
 
 
 @dataclass(frozen=True)
@@ -872,25 +873,23 @@ class VehicleLoop:
         return clear
 
     def _short_of_end_m(self, t_s: float, est: Estimate) -> dict[int, float]:
-        """How far short of the last waypoint (m) the vehicles are that are more than ARRIVAL_SLACK_M short.
+        """How far from its slot at the path's end (m) each vehicle is that is more than ARRIVAL_SLACK_M from it.
 
-        Judged by the progress each one's position implies (this vehicle's estimate, a neighbour's last
-        NAV dead-reckoned along the path), every vehicle heard lately.
+        Judged on each one's position (this vehicle's estimate, a neighbour's last NAV dead-reckoned to
+        now), every vehicle heard lately: short along the path, or off to one side of it
+        (:func:`end_shortfall_m`).
         """
-        end = self.path.length_m - ARRIVAL_SLACK_M
         live = self._live_ids(t_s)
         short: dict[int, float] = {}
-        along = self.formation.offset_at(self.id, t_s)[0]
-        mine = measured_progress_m(self.path, est.x_m, est.y_m, along)
-        if mine < end:
-            short[self.id] = self.path.length_m - mine
+        positions = {self.id: (est.x_m, est.y_m)}
         for vid, r in self._neighbour_reports.items():
-            if vid == self.id or vid not in live or self.formation.index_of(vid) is None:
-                continue
-            theirs = measured_progress_m(self.path, *r.position_ne_m, self.formation.offset_at(vid, t_s)[0])
-            theirs += r.speed_mps * max(t_s - r.t_s, 0.0)
-            if theirs < end:
-                short[vid] = self.path.length_m - theirs
+            if vid != self.id and vid in live and self.formation.index_of(vid) is not None:
+                x, y = dead_reckon_ne_m(r, max(t_s, r.t_s), est.current_ne_mps)[0]
+                positions[vid] = (float(x), float(y))
+        for vid, (x, y) in positions.items():
+            d = end_shortfall_m(self.path, x, y, self.formation.offset_at(vid, t_s))
+            if d > ARRIVAL_SLACK_M:
+                short[vid] = d
         return short
 
     def _arrived(self, t_s: float, est: Estimate) -> bool:
