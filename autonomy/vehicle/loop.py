@@ -528,7 +528,7 @@ class VehicleLoop:
         # vehicle at the first bit's arrival; the frame is taken a whole air time later (1.6-2.7 s at
         # 80 bps).  Both have moved on since, by much the same in formation: the neighbour is
         # dead-reckoned to now, so their relative position, which the range measures, is kept.
-        at = dead_reckon_ne_m(neighbour, max(t_s, neighbour.t_s))[0]
+        at = dead_reckon_ne_m(neighbour, max(t_s, neighbour.t_s), self.ekf.estimate().current_ne_mps)[0]
         self.ekf.update_range(t_s, (float(at[0]), float(at[1])), travel_time_s * self.setup.sound_speed_mps, std)
 
     def _stalled(self, t_s: float, mode: MissionMode) -> bool:
@@ -814,7 +814,7 @@ class VehicleLoop:
             stale = t_s - report.t_s > self.setup.coordination.max_age_s
             if stale or self.formation.index_of(report.vehicle_id) is None:
                 continue
-            x, y = dead_reckon_ne_m(report, t_s)[0]
+            x, y = dead_reckon_ne_m(report, t_s, est.current_ne_mps)[0]
             slot = self._slot(report.vehicle_id, t_s).point_ne_m
             if math.hypot(x - slot[0], y - slot[1]) >= 2.0 * self.setup.ready_tolerance_m:
                 return False
@@ -1014,6 +1014,7 @@ class VehicleLoop:
                 self.path,
                 self.formation,
                 self.progress.sigma_at(horizon_end),
+                current_ne_mps=est.current_ne_mps,  # a NAV's speed and heading are through the water
                 # Toward their slots only in the modes that follow the path: the slot of LOITER or of the
                 # surfacing is not where a vehicle flies.
                 progress=self._neighbour_progress() if mode in _PATH_MODES else None,
