@@ -528,7 +528,7 @@ class VehicleLoop:
         # vehicle at the first bit's arrival; the frame is taken a whole air time later (1.6-2.7 s at
         # 80 bps).  Both have moved on since, by much the same in formation: the neighbour is
         # dead-reckoned to now, so their relative position, which the range measures, is kept.
-        at = dead_reckon_ne_m(neighbour, max(t_s, neighbour.t_s), self.ekf.estimate().current_ne_mps)[0]
+        at = dead_reckon_ne_m(neighbour, max(t_s, neighbour.t_s))[0]
         self.ekf.update_range(t_s, (float(at[0]), float(at[1])), travel_time_s * self.setup.sound_speed_mps, std)
 
     def _stalled(self, t_s: float, mode: MissionMode) -> bool:
