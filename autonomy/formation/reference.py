@@ -430,7 +430,7 @@ def end_shortfall_m(path: Path, x_m: float, y_m: float, offset_m: Offset) -> flo
     """
     along, cross_offset = offset_m
     progress = measured_progress_m(path, x_m, y_m, along)
-    s = min(max(path.project_sigma_m(x_m, y_m), 0.0), path.length_m)
+    s = path.project_sigma_m(x_m, y_m)  # on the polyline: beyond the end, the end itself
     base = path_point_ne_m(path, s)
     psi = path_heading_rad(path, s)
     cross = -(x_m - base[0]) * math.sin(psi) + (y_m - base[1]) * math.cos(psi)  # + to starboard, as the slots
