@@ -44,7 +44,9 @@ process also publishes its vehicle's true state on the simulation-only Zenoh
 key ``rasauv/<fleet>/truth/<id>`` at ``rate_hz``, stamped with UTC: what the
 real-time acoustic channel (``rasauv channel``) needs to decide who hears
 whom, and when.  It is the emulator's, as the water is: no daemon reads it.
-It needs ``time_factor = 1`` (the channel runs on the real clock).
+It needs ``time_factor = 1`` (the channel runs on the real clock).  On the
+same session it reads the other emulators' true states: its range finder sees
+their hulls (:mod:`vehicle_model.hulls`), as the lockstep simulator's does.
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Annotated, Self
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import Field, model_validator
 
 from autonomy.daemon.systemd import SystemdNotifier
@@ -83,10 +87,11 @@ from bridge.records import MissionMode
 from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 from bridge.transport import UdpTransport
-from vehicle_model import EmulatedVehicle, EmulatorConfig, load_vehicle_params
+from vehicle_model import EmulatedVehicle, EmulatorConfig, RangeFinderConfig, load_vehicle_params
 from vehicle_model.board import EmulatedBoard, actuator_limits
+from vehicle_model.hulls import HullsNow
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
-from vehicle_model.truth_feed import TruthFeedConfig, TruthPublisher, TruthSample
+from vehicle_model.truth_feed import TruthFeedConfig, TruthPublisher, TruthSample, TruthSubscriber, TruthTable
 
 __all__ = ["EXAMPLE_EMULATE_CONFIG", "EmulateConfig", "EmulatedProcess", "load_emulate_config", "run_realtime"]
 
@@ -196,6 +201,8 @@ class EmulatedProcess:
     time_factor: float
     reporter: TruthReporter | None = None
     truth: TruthPublisher | None = None
+    hulls: TruthSubscriber | None = None
+    """The other emulators' true states, for the range finder (on ``truth``'s session)."""
 
     def step(self, t_s: float) -> None:
         self.board.step(t_s)
@@ -208,6 +215,8 @@ class EmulatedProcess:
         self.board.close()
         if self.reporter is not None:
             self.reporter.link.close()
+        if self.hulls is not None:
+            self.hulls.close()
         if self.truth is not None:
             self.truth.close()
 
@@ -218,13 +227,24 @@ class EmulatedProcess:
         params = load_vehicle_params(vehicle_file)
         start = scenario.vehicle(config.vehicle_id).initial_state()
         seed = config.seed if config.seed is not None else scenario.seed * 100 + config.vehicle_id
+        others = [v.id for v in scenario.vehicles if v.id != config.vehicle_id]
+        # The other hulls the range finder sees, from the same simulation-only feed the channel reads.
+        hulls = None if config.truth is None or not others else TruthTable(others)
         emulator = EmulatedVehicle(
             params,
-            EmulatorConfig(origin_lat_deg=scenario.origin.lat_deg, origin_lon_deg=scenario.origin.lon_deg),
+            EmulatorConfig(
+                origin_lat_deg=scenario.origin.lat_deg,
+                origin_lon_deg=scenario.origin.lon_deg,
+                range_finder=RangeFinderConfig(
+                    range_m=scenario.range_finder.range_m,
+                    sweep_max_rad=math.radians(scenario.range_finder.sweep_deg),
+                ),
+            ),
             scenario.world(),
             scenario.current_field(),
             start,
             seed,
+            hulls=None if hulls is None else _hulls_now(hulls, lambda: emulator.acoustic_available),
         )
         scale = actuator_limits(params.coefficients)
         wires: list[BoardSideWire] = []
@@ -250,10 +270,12 @@ class EmulatedProcess:
                 base_dir=base,
             )
             reporter = TruthReporter(link, emulator)
-        truth = None
+        truth = seen = None
         if config.truth is not None:
             truth = _truth_publisher(config.truth, base, config.vehicle_id, emulator)
-        return cls(board, tuple(wires), config.time_factor, reporter, truth)
+            if hulls is not None:
+                seen = TruthSubscriber(truth.session, config.truth.fleet, hulls)
+        return cls(board, tuple(wires), config.time_factor, reporter, truth, seen)
 
     def endpoints(self) -> list[str]:
         """Where each wire listens, for the people and the tests that connect to it."""
@@ -286,6 +308,32 @@ def _truth_publisher(config: TruthFeedConfig, base: Path, vehicle_id: int, emula
         return TruthSample(vehicle_id, time.time(), s.x_m, s.y_m, 0.0, vn, ve, surfaced=not emulator.acoustic_available)
 
     return TruthPublisher(session, config.fleet, vehicle_id, config.rate_hz, state, owns_session=True)
+
+
+def _hulls_now(table: TruthTable, submerged: Callable[[], bool]) -> HullsNow:
+    """The other vehicles' hulls now, from their latest true states (:data:`vehicle_model.hulls.HullsNow`).
+
+    A sample carries the velocity over ground, not the heading: the hull is
+    taken to point along it (the crab angle in a 0.3 m/s cross current is
+    ~10 deg, which turns a 1.6 m hull by a few centimetres at its ends).
+    Vehicles at the surface, stale or never heard are not seen, nor any
+    when this one is at the surface: the sonar looks along the water column.
+    """
+
+    def hulls() -> NDArray[np.float64]:
+        if not submerged():
+            return np.empty((0, 3))
+        now = time.time()
+        seen = []
+        for vid in sorted(table.vehicle_ids):
+            truth = table.truth_at(vid, now)
+            sample = table.latest(vid)
+            if truth.known and not truth.surfaced and sample is not None:
+                n, e, _ = truth.position_ned_m
+                seen.append((n, e, math.atan2(sample.ve_mps, sample.vn_mps)))
+        return np.array(seen, dtype=np.float64).reshape(-1, 3)
+
+    return hulls
 
 
 def run_realtime(

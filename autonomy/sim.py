@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from autonomy.bench.stats import percentile_or_none, rms_or_none
 from autonomy.control.types import Relaxation
@@ -68,8 +69,10 @@ from vehicle_model import (
     RangeFinderConfig,
     VehicleParams,
 )
+from vehicle_model import state as plant
 from vehicle_model.acoustic_channel import ChannelConfig, MemoryAcousticChannel, Reception, VehicleTruth
 from vehicle_model.board import EmulatedBoard, actuator_limits
+from vehicle_model.hulls import HullsNow
 from vehicle_model.wire_noise import MalformedFrames, NoisyTransport
 
 __all__ = ["SimResult", "run_scenario"]
@@ -224,10 +227,30 @@ def _build(
     current = scenario.current_field()
     limits = actuator_limits(params.coefficients)
     emulators: dict[int, EmulatedVehicle] = {}
+
+    def hulls_seen_by(vid: int) -> HullsNow:
+        def hulls() -> NDArray[np.float64]:
+            me = emulators[vid]
+            # The same water column as the scorer's (VERTICAL_CLEAR_M): a hull at the surface passes above.
+            seen = [
+                e.state_array[[plant.X, plant.Y, plant.PSI]]
+                for other, e in emulators.items()
+                if other != vid and abs(e.nominal_depth_m - me.nominal_depth_m) < VERTICAL_CLEAR_M
+            ]
+            return np.array(seen, dtype=np.float64).reshape(-1, 3)
+
+        return hulls
+
     for vid in ids:
         start = scenario.vehicle(vid).initial_state()
         emulators[vid] = EmulatedVehicle(
-            params, _emulator_config(scenario, plan, vid), world, current, start, np.random.SeedSequence([seed, vid])
+            params,
+            _emulator_config(scenario, plan, vid),
+            world,
+            current,
+            start,
+            np.random.SeedSequence([seed, vid]),
+            hulls=hulls_seen_by(vid),
         )
 
     def truth_at(vid: int, t_s: float) -> VehicleTruth:
@@ -681,7 +704,8 @@ def _robustness(vehicles: list[_Vehicle]) -> dict[str, Any]:
     ``relaxations``: spells of the controller giving way, by the furthest level (every vehicle's live loop);
     ``safe_stops``: the spells that reached the safe stop; ``aborts``: vehicles that went to ABORT (a fault);
     ``stops``: each declared stop (a safe stop held past its limit), with its reason; ``stalls``: each time
-    the dead-end watchdog moved the mission on (MissionEvent.STALLED), with the mode it found stuck.
+    the dead-end watchdog moved the mission on (MissionEvent.STALLED), with the mode it found stuck;
+    ``hull_echoes``: range-finder returns the vehicles took as a neighbour's hull (a contact, not a rock).
     """
     spells: Counter[str] = Counter()
     for v in vehicles:
@@ -700,6 +724,7 @@ def _robustness(vehicles: list[_Vehicle]) -> dict[str, Any]:
         "relaxations": {str(r): spells.get(str(r), 0) for r in RELAXATION_LEVELS},
         "safe_stops": safe_stops,
         "aborts": aborts,
+        "hull_echoes": sum(sum(v.loop.hull_echoes.values()) for v in vehicles if v.loop is not None),
         "stops": sorted(stops, key=lambda s: (s["t_s"], s["vehicle"])),
         "stalls": sorted(
             (

@@ -39,6 +39,7 @@ from bridge.errors import ConfigError
 from bridge.records import ActuatorCommand, ActuatorFrame, DepthState, DepthStateFrame, SensorFrame
 from vehicle_model.current import CurrentField
 from vehicle_model.dynamics import saturate_command
+from vehicle_model.hulls import HullsNow
 from vehicle_model.integrate import rk4_step
 from vehicle_model.params import VehicleParams
 from vehicle_model.sensors import (
@@ -139,7 +140,9 @@ class EmulatedVehicle:
         current: CurrentField,
         initial: VehicleState,
         seed: int | np.random.SeedSequence,
+        hulls: HullsNow | None = None,
     ) -> None:
+        """``hulls``: the other vehicles the range finder can see (:mod:`vehicle_model.hulls`); None: none."""
         self.params = params
         self.config = config
         self.world = world
@@ -154,7 +157,7 @@ class EmulatedVehicle:
         self.dvl = Dvl(config.dvl, rngs[0])
         self.ahrs = Ahrs(config.ahrs, rngs[1])
         self.gps = Gps(config.gps, config.origin_lat_deg, config.origin_lon_deg, rngs[2])
-        self.range_finder = RangeFinder(config.range_finder, world, rngs[3])
+        self.range_finder = RangeFinder(config.range_finder, world, rngs[3], hulls)
         self._periods = {
             "dvl": config.period_steps("dvl", config.dvl.rate_hz),
             "ahrs": config.period_steps("ahrs", config.ahrs.rate_hz),

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from bridge.angles import wrap_pi
 from bridge.errors import ConfigError
 from bridge.records import AhrsFrame, DvlFrame, GpsFrame, RangeFrame
+from vehicle_model.hulls import HullsNow, hull_range_m
 from vehicle_model.state import PSI, R, U, V, X, Y
 from vehicle_model.world import World
 
@@ -298,9 +299,13 @@ class RangeFinderConfig:
     noise_m: float = 0.1
     dropout_probability: float = 0.0
     faults: tuple[SensorFault, ...] = ()
+    beam_rad: float = math.radians(3.0)
+    """The beam's horizontal width, in which a hull echoes (:mod:`vehicle_model.hulls`); rocks meet its axis."""
 
     def __post_init__(self) -> None:
         _check_rate("range_finder", self.rate_hz)
+        if not 0.0 <= self.beam_rad < math.pi / 2.0:
+            raise ConfigError(f"range_finder: beam must be in [0, 90) deg, got {math.degrees(self.beam_rad)}")
         if not self.range_m > 0.0:
             raise ConfigError(f"range_finder: range_m must be > 0, got {self.range_m}")
         if not 0.0 <= self.sweep_max_rad <= math.pi:
@@ -310,18 +315,28 @@ class RangeFinderConfig:
 
 
 class RangeFinder(_Sensor):
-    """A single beam sweeping about the bow; returns the first obstacle surface along it."""
+    """A single beam sweeping about the bow; returns the nearest echo: an obstacle's surface or another hull.
 
-    def __init__(self, config: RangeFinderConfig, world: World, rng: np.random.Generator) -> None:
+    ``hulls``: where the other vehicles in this one's water column are now
+    (None: it is alone, or the emulator does not know).
+    """
+
+    def __init__(
+        self, config: RangeFinderConfig, world: World, rng: np.random.Generator, hulls: HullsNow | None = None
+    ) -> None:
         self.config = config
         self.world = world
+        self.hulls = hulls
         self._rng = rng
         self._faults = _FaultFilter("range_finder", 1, config.faults, config.dropout_probability, rng)
 
     def sample(self, t_s: float, state: NDArray[np.float64]) -> RangeFrame | None:
         c = self.config
         rel = sweep_bearing_rad(t_s, c.sweep_max_rad, c.sweep_rate_radps)
-        hit = self.world.ray_cast_one_m(float(state[X]), float(state[Y]), float(state[PSI] + rel), c.range_m)
+        bearing = float(state[PSI] + rel)
+        hit = self.world.ray_cast_one_m(float(state[X]), float(state[Y]), bearing, c.range_m)
+        if self.hulls is not None:
+            hit = min(hit, hull_range_m(float(state[X]), float(state[Y]), bearing, self.hulls(), c.beam_rad / 2.0))
         noise = float(self._rng.normal(0.0, c.noise_m))
         out = self._faults(t_s, np.array([hit + noise]))
         if out is None:

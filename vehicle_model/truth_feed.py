@@ -226,6 +226,11 @@ class TruthPublisher:
         self._closed = False
         self.published = 0
 
+    @property
+    def session(self) -> zenoh.Session:
+        """The Zenoh session it publishes on (the emulator also reads the other vehicles' states on it)."""
+        return self._session
+
     def step(self, t_s: float) -> bool:
         """Publish if one is due at ``t_s`` (the emulator's time, s); True if a sample went out."""
         if self._closed or t_s < self._next_s:

@@ -62,6 +62,20 @@ from autonomy.formation import (
     slot_reference,
     step_progress,
 )
+from autonomy.formation.contacts import (
+    CONTACT_HOLD_S,
+    HULL_EXTENT_MAX_M,
+    ContactTrack,
+    contact_predictions,
+    continues_run,
+    echo_point_ne_m,
+    gate_ratio,
+    nearest_neighbour,
+    on_mapped_obstacle,
+    run_extent_m,
+    start_track,
+    update_track,
+)
 from autonomy.formation.patterns import slot_offsets
 from autonomy.formation.reference import (
     end_shortfall_m,
@@ -115,6 +129,7 @@ from bridge.acoustic.messages import (
     SurfaceMessage,
 )
 from bridge.acoustic.modem import AcousticModem
+from bridge.angles import wrap_pi
 from bridge.board import BoardWire
 from bridge.records import (
     ActuatorCommand,
@@ -307,6 +322,14 @@ class VehicleLoop:
         # Each neighbour's progress report before its last: how fast its virtual point runs.
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
+        self._contacts: dict[int, ContactTrack] = {}  # each neighbour's hull as the range finder tracks it
+        # The sweep's current run of returns on one surface: those not yet known to be a rock's, the last
+        # return (point, world bearing of its beam), and whether the run has grown wider than a hull.
+        self._run: list[tuple[tuple[float, float], RangeFrame, Estimate]] = []
+        self._run_last: tuple[tuple[float, float], float] | None = None
+        self._run_is_rock = False
+        self.hull_echoes: Counter[int] = Counter()  # range-finder returns taken as each neighbour's hull
+        self.echoes_unheard = 0  # narrow returns dropped before any neighbour was heard (hulls, most likely)
         self._end_wait_since: float | None = None
         self._surface_put_off: tuple[float, int] | None = None
         self._end_wait_over = False
@@ -444,16 +467,73 @@ class VehicleLoop:
         if isinstance(frame, ActuatorFrame):
             self._actuator = frame
         if isinstance(frame, RangeFrame):
-            if frame.range_m is None:
-                return  # no return: nothing to map (and most pings in open water)
-            # The map lives in this vehicle's own navigation frame: its position error moves the
-            # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
-            # points carry only the sensor's own errors (range noise, heading).
-            self.avoid.ping(frame, dataclasses.replace(self.ekf.estimate(), position_std_m=0.0))
+            self._on_return(frame)
         elif isinstance(frame, DepthStateFrame):
             self._on_depth(frame)
         elif isinstance(frame, GpsFrame):
             self._last_fix_t = frame.t_s
+
+    def _on_return(self, frame: RangeFrame) -> None:
+        """One ping: a return joins the sweep's run it continues; a run that closes goes to the map or a track.
+
+        A run wider than a hull is a rock's and is mapped as it comes; a narrow one waits for its end (the
+        next ping, 50 ms on) to know it stayed narrow (autonomy/formation/contacts.py).
+        """
+        if frame.range_m is None:
+            self._close_run()
+            return  # no return: nothing to map (and most pings in open water)
+        # The map lives in this vehicle's own navigation frame: its position error moves the
+        # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
+        # points carry only the sensor's own errors (range noise, heading).
+        est = dataclasses.replace(self.ekf.estimate(), position_std_m=0.0)
+        point = echo_point_ne_m(est, frame)
+        last = self._run_last
+        if last is not None:
+            step_m = frame.range_m * abs(float(wrap_pi(est.psi_rad + frame.bearing_rel_rad - last[1])))
+            if not continues_run(last[0], point, step_m):
+                self._close_run()
+        self._run_last = (point, est.psi_rad + frame.bearing_rel_rad)
+        if self._run_is_rock:
+            self.avoid.ping(frame, est)
+            return
+        self._run.append((point, frame, est))
+        if run_extent_m(p for p, _, _ in self._run) > HULL_EXTENT_MAX_M:
+            self._run_is_rock = True
+            for _, f, e in self._run:
+                self.avoid.ping(f, e)
+            self._run.clear()
+
+    def _close_run(self) -> None:
+        for point, frame, est in self._run:
+            if not self._hull_echo(point, frame.t_s, est):
+                self.avoid.ping(frame, est)
+        self._run.clear()
+        self._run_last, self._run_is_rock = None, False
+
+    def _hull_echo(self, point: tuple[float, float], t: float, est: Estimate) -> bool:
+        """Take a narrow run's return as a fix of a neighbour's hull (formation/contacts.py); False: a rock's."""
+        current = est.current_ne_mps
+        if on_mapped_obstacle(point, self.avoid.obstacles):
+            return False
+        live = {vid: c for vid, c in self._contacts.items() if t - c.t_s <= CONTACT_HOLD_S}
+        heard = [*self._neighbour_reports.values(), *(c.as_report(current) for c in live.values())]
+        nearest = nearest_neighbour(point, t, heard, current)
+        if nearest is None:
+            # No neighbour heard yet, at launch: a pack's hulls mapped then were rocks to fly round for
+            # good (shipped `twelve` never formed), so a narrow return is dropped, and counted, while a
+            # fleet is unheard; alone, there are no hulls to see.
+            if len(self.setup.fleet_ids) > 1:
+                self.echoes_unheard += 1
+                return True
+            return False
+        vid = nearest[0]
+        track = live.get(vid)
+        if track is not None and gate_ratio(point, t, track.as_report(current), current) <= 1.0:
+            self._contacts[vid] = update_track(track, point, t)
+        else:
+            self._contacts[vid] = start_track(self._neighbour_reports[vid], point, t, current)
+        self.hull_echoes[vid] += 1
+        return True
 
     def _on_depth(self, frame: DepthStateFrame) -> None:
         if frame.state is self._depth:
@@ -1020,6 +1100,7 @@ class VehicleLoop:
                 progress=self._neighbour_progress() if mode in _PATH_MODES else None,
                 shift=None if shift is None else shift.at,
             )
+            neighbours += contact_predictions(self._contacts, t_s, tables.sample_times_s)
             return ControlContext(self.avoid.obstacles, neighbours, self.avoid.field(est, leg, t_s))
 
         decision, self._command = steer(self.controller, t_s, est, leg, context, self.board)
