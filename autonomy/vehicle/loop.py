@@ -40,9 +40,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autonomy.control import ControlContext, Controller, make_controller
-from autonomy.control.coast import coast_rudder_rad
+from autonomy.control.coast import COAST_LOOKAHEAD_S, clear_coast_heading_rad, coast_margins_m, coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.control.cost import coast_tail_ne_m, obstacle_clearance_m
+from autonomy.control.mpc import RECOVERY_TOLERANCE_M
 from autonomy.control.path import Path, corner_radius_m
 from autonomy.control.types import ControlDecision, ControlStatus, LegReference, Relaxation
 from autonomy.estimation.ekf import Health, NavigationEkf
@@ -323,6 +324,10 @@ class VehicleLoop:
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
         self._contacts: dict[int, ContactTrack] = {}  # each neighbour's hull as the range finder tracks it
+        # A coast's headings (control/coast.py): the one it had when the propeller stopped, and the one it
+        # turned to, off that, to keep clear (None: none).
+        self._coast_from: float | None = None
+        self._coast_held: float | None = None
         # The sweep's current run of returns on one surface: those not yet known to be a rock's, the last
         # return (point, world bearing of its beam), and whether the run has grown wider than a hull.
         self._run: list[tuple[tuple[float, float], RangeFrame, Estimate]] = []
@@ -918,16 +923,15 @@ class VehicleLoop:
         from is not held up: there is nothing to judge by.
         """
         if vehicle_id == self.id:
-            start, speed, age = (est.x_m, est.y_m), max(est.u_mps, 0.0), 0.0
+            start, heading, speed, age = (est.x_m, est.y_m), est.psi_rad, max(est.u_mps, 0.0), 0.0
         elif (r := self._neighbour_reports.get(vehicle_id)) is not None:
-            start, speed, age = r.position_ne_m, r.speed_mps, max(t_s - r.t_s, 0.0)
+            start, heading, speed, age = r.position_ne_m, r.heading_rad, r.speed_mps, max(t_s - r.t_s, 0.0)
         else:
             return True
         obstacles = self.avoid.obstacles
         if not obstacles:
             return True
-        # Coasting up, the rudder holds the path's heading (_steer); or, had it no way on, the water alone.
-        heading = path_heading_rad(self.path, self.path.project_sigma_m(*start))
+        # Coasting up, the rudder holds the heading it stopped on (_steer); or, had it no way on, the water alone.
         times = age + np.linspace(0.0, SURFACE_DRIFT_S, 25)
         drift = coast_tail_ne_m(
             np.array([[start[0], start[0]], [start[1], start[1]]]),
@@ -1056,12 +1060,12 @@ class VehicleLoop:
             or (self._depth is not DepthState.SUBMERGED and not diving_back)
         )
         if stopped and not flying_up:
-            # Coasting to a stop (D, RECOVERY) the rudder holds the path's heading: centred, the REMUS 100
+            # Coasting to a stop (D, RECOVERY) the rudder holds a heading: centred, the REMUS 100
             # is directionally unstable and curls off into a neighbour's lane (at the end of
             # fault-dvl-dropout-long, the first up curled 7 m across into the slot of the last one,
             # arriving).  Only IDLE and ABORT (FINS_NEUTRAL) centre the fins.
             neutral = mode in (MissionMode.IDLE, MissionMode.ABORT)
-            rudder = 0.0 if neutral else coast_rudder_rad(est, slot.heading_rad, self._k.rudder_max_rad)
+            rudder = 0.0 if neutral else self._coast_rudder_rad(t_s, est)
             self._command = ActuatorCommand(t_s, 0.0, rudder)
             self.board.send(self._command)
             return slot.point_ne_m, None
@@ -1076,10 +1080,11 @@ class VehicleLoop:
             h = leg.heading_rad
             short_m = (slot.point_ne_m[0] - est.x_m) * math.cos(h) + (slot.point_ne_m[1] - est.y_m) * math.sin(h)
             if short_m < HOLD_RADIUS_M:
-                self._command = ActuatorCommand(t_s, 0.0, coast_rudder_rad(est, h, self._k.rudder_max_rad))
+                self._command = ActuatorCommand(t_s, 0.0, self._coast_rudder_rad(t_s, est))
                 self.board.send(self._command)
                 return slot.point_ne_m, None
             leg = LegReference(leg.start_ne_m, leg.end_ne_m, leg.along_m, leg.t_s, 0.8)
+        self._coast_from = self._coast_held = None  # under power again: the next coast starts afresh
         tables = self.setup.tables
 
         def context() -> ControlContext:
@@ -1105,6 +1110,38 @@ class VehicleLoop:
 
         decision, self._command = steer(self.controller, t_s, est, leg, context, self.board)
         return slot.point_ne_m, decision
+
+    def _coast_rudder_rad(self, t_s: float, est: Estimate) -> float:
+        """The rudder of a coast: on the heading it stopped on, or off it to keep clear (control/coast.py)."""
+        mpc = self.setup.controller_settings.ras_mpc
+        if self._coast_from is None:
+            self._coast_from = est.psi_rad
+        stopped_on = self._coast_from
+        times = np.linspace(1.0, COAST_LOOKAHEAD_S, int(COAST_LOOKAHEAD_S))
+        hulls = contact_predictions(self._contacts, t_s, times)
+        obstacles = self.avoid.obstacles
+        hulls_ne_m = np.array([h.positions_ne_m for h in hulls]).reshape(-1, times.size, 2)
+        centers = np.array([o.center_ne_m for o in obstacles]).reshape(-1, 2)
+        radii = np.array([o.radius_m for o in obstacles]).reshape(-1)
+
+        def margin_of(headings_rad: np.ndarray) -> np.ndarray:
+            return coast_margins_m(
+                (est.x_m, est.y_m),
+                est.u_mps,
+                headings_rad,
+                est.current_ne_mps,
+                times,
+                self._k.coast_drag_per_m,
+                hulls_ne_m,
+                mpc.separation_min_m,
+                centers,
+                radii,
+                mpc.safety_floor_m,
+            )
+
+        heading = clear_coast_heading_rad(stopped_on, self._coast_held, margin_of, RECOVERY_TOLERANCE_M)
+        self._coast_held = None if heading == stopped_on else heading
+        return coast_rudder_rad(est, heading, self._k.rudder_max_rad)
 
     def _neighbour_progress(self) -> dict[int, ProgressState]:
         """Each neighbour's virtual point, at the rate its last two NAVs show, of those that fly to their slots.
