@@ -13,8 +13,6 @@ from autonomy.formation.contacts import (
     CONTACT_HOLD_S,
     ECHO_RUN_GAP_M,
     HULL_RADIUS_M,
-    TRACK_NAV_FRESH_S,
-    TRACK_UNKNOWN_SPEED_STD_MPS,
     contact_predictions,
     continues_run,
     echo_point_ne_m,
@@ -121,9 +119,3 @@ def test_a_return_continues_the_run_of_the_one_before_within_the_gap_beyond_the_
 def test_a_runs_extent_is_its_widest_span() -> None:
     assert run_extent_m([(0.0, 0.0), (3.0, 4.0), (1.0, 1.0)]) == pytest.approx(5.0)
     assert run_extent_m([(2.0, 2.0)]) == 0.0
-
-
-def test_a_track_from_a_stale_report_starts_drifting_with_the_current_its_velocity_unknown() -> None:
-    c = start_track(_report(2, 0.0, 0.0, 0.0), (0.0, 30.0), TRACK_NAV_FRESH_S + 1.0, (0.2, 0.0))
-    assert c.velocity_ne_mps == pytest.approx((0.2, 0.0))
-    assert c.P[2, 2] == pytest.approx(TRACK_UNKNOWN_SPEED_STD_MPS**2)

@@ -86,9 +86,7 @@ __all__ = [
     "HULL_RADIUS_M",
     "TRACK_ACCEL_STD_MPS2",
     "TRACK_FIX_STD_M",
-    "TRACK_NAV_FRESH_S",
     "TRACK_SPEED_STD_MPS",
-    "TRACK_UNKNOWN_SPEED_STD_MPS",
     "ContactTrack",
     "contact_predictions",
     "continues_run",
@@ -209,10 +207,6 @@ TRACK_FIX_STD_M = 0.5
 """One fix's 1-sigma error (m): the echo is off the hull's near skin anywhere along its 1.6 m."""
 TRACK_SPEED_STD_MPS = 0.7
 """How little the NAV's velocity is trusted at a track's start (m/s, 1-sigma per axis)."""
-TRACK_NAV_FRESH_S = 10.0
-"""A report older than this (s) gives a track no velocity (a link lost for good: NAVs minutes old)."""
-TRACK_UNKNOWN_SPEED_STD_MPS = 1.5
-"""A velocity not known at all (m/s, 1-sigma per axis): a REMUS 100 flies 0.5-2.3 m/s."""
 TRACK_ACCEL_STD_MPS2 = 0.1
 """The neighbour's manoeuvring (m/s^2, white acceleration): a REMUS turning at its rudder's limit pulls ~0.15."""
 
@@ -223,21 +217,11 @@ _R = np.eye(2) * TRACK_FIX_STD_M**2
 def start_track(
     neighbour: NeighbourReport, point_ne_m: tuple[float, float], t_s: float, current_ne_mps: tuple[float, float]
 ) -> ContactTrack:
-    """A track of ``neighbour`` from its first fix at ``t_s``, moving as its report says (over ground).
-
-    A report older than ``TRACK_NAV_FRESH_S`` says nothing of the velocity:
-    the track starts drifting with the current, its velocity as unknown as
-    a REMUS's speed range (``TRACK_UNKNOWN_SPEED_STD_MPS``).
-    """
-    speed_std = TRACK_SPEED_STD_MPS
-    vn, ve = current_ne_mps
-    if t_s - neighbour.t_s <= TRACK_NAV_FRESH_S:
-        vn += neighbour.speed_mps * math.cos(neighbour.heading_rad)
-        ve += neighbour.speed_mps * math.sin(neighbour.heading_rad)
-    else:
-        speed_std = TRACK_UNKNOWN_SPEED_STD_MPS
+    """A track of ``neighbour`` from its first fix at ``t_s``, moving as its report says (over ground)."""
+    vn = neighbour.speed_mps * math.cos(neighbour.heading_rad) + current_ne_mps[0]
+    ve = neighbour.speed_mps * math.sin(neighbour.heading_rad) + current_ne_mps[1]
     x = np.array([point_ne_m[0], point_ne_m[1], vn, ve])
-    P = np.diag([TRACK_FIX_STD_M**2, TRACK_FIX_STD_M**2, speed_std**2, speed_std**2])
+    P = np.diag([TRACK_FIX_STD_M**2, TRACK_FIX_STD_M**2, TRACK_SPEED_STD_MPS**2, TRACK_SPEED_STD_MPS**2])
     return ContactTrack(neighbour.vehicle_id, t_s, x, P)
 
 
