@@ -12,10 +12,12 @@ from autonomy.control import ControlContext, ControlStatus, LegReference, MpcCon
 from autonomy.control.cost import coast_distance_m, coast_tail_ne_m, required_separation_m
 from autonomy.control.mpc import (
     RECOVERY_TOLERANCE_M,
+    STOP_NOW,
     Constraints,
     evaluate_candidates,
     relax,
     safe_stop_margins_m,
+    stop_now_margins_m,
 )
 from autonomy.lookup.tables import LookupTables, ensure_tables
 from autonomy.records import CircleObstacle, Estimate, NeighbourPrediction
@@ -163,6 +165,31 @@ def test_a_safe_stop_prices_the_current_setting_onto_the_rock(tables: LookupTabl
     onto = evaluate_candidates(tables, _est(current=(0.0, 0.3)), LEG, MpcConfig(), (0.0, 0.3), rock)
     # the same candidates, drifting east onto the rock for 30 s after the horizon: no stop is as safe
     assert safe_stop_margins_m(onto, drag, 30.0)[0].max() < safe_stop_margins_m(still, drag, 30.0)[0].max()
+
+
+def _behind_a_stopped_neighbour(tables: LookupTables, ahead_m: float) -> ControlContext:
+    still = np.tile([ahead_m, 0.0], (tables.sample_times_s.size, 1))
+    return ControlContext(neighbours=(NeighbourPrediction(2, 0.0, still, reported_t_s=0.0),))
+
+
+def test_slow_behind_a_neighbour_that_stopped_a_safe_stop_stops_the_propeller(tables: LookupTables) -> None:
+    # every candidate keeps half the reference's rpm at least: each would creep on into it
+    est = Estimate(0.0, 0.0, 0.0, 0.0, 0.4, 0.0, 0.0, 0.0, (0.0, 0.0), 0.0)
+    ahead = _behind_a_stopped_neighbour(tables, 5.5)
+    d = RasMpc(tables).step(est, LEG, ahead)
+    assert d.status is ControlStatus.SAFE_STOP and d.chosen_index == STOP_NOW and d.rpm == 0.0
+    costs = evaluate_candidates(tables, est, LEG, MpcConfig(), (0.0, 0.0), ahead)
+    drag = tables.coefficients.coast_drag_per_m
+    now, _ = stop_now_margins_m(costs, drag, 30.0)
+    assert now > safe_stop_margins_m(costs, drag, 30.0)[0].max() + RECOVERY_TOLERANCE_M
+
+
+def test_at_speed_behind_a_neighbour_that_stopped_a_safe_stop_turns_away_rather_than_coast_on(
+    tables: LookupTables,
+) -> None:
+    # coasting from 1.5 m/s runs 5 m on in the horizon: swerving keeps more room
+    d = RasMpc(tables).step(_est(x=0.0, y=0.0), LEG, _behind_a_stopped_neighbour(tables, 6.0))
+    assert d.status is ControlStatus.SAFE_STOP and d.chosen_index != STOP_NOW and d.rpm > 0.0
 
 
 def test_the_coast_after_a_stop_follows_the_vehicle_model() -> None:

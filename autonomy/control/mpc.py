@@ -41,13 +41,14 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, MpcConfig
 from autonomy.control.cost import (
     LegSituation,
@@ -92,6 +93,7 @@ from bridge.angles import wrap_pi
 from vehicle_model import straight_run_rpm, trim_thrust_n
 
 __all__ = [
+    "STOP_NOW",
     "AsMpc",
     "CandidateCosts",
     "Constraints",
@@ -105,6 +107,8 @@ __all__ = [
     "relaxed_window",
     "safe_stop_index",
     "safe_stop_margins_m",
+    "stop_now_margins_m",
+    "stop_now_ne_m",
 ]
 
 Timer = Callable[[], float]
@@ -172,7 +176,10 @@ class Constraints:
     margin at the start; clearance_now_m (M,), each obstacle's clearance at
     the start), within RECOVERY_TOLERANCE_M, keeps them: the way out is
     feasible, the way further in is not.  separation_hull_m (K,): distance
-    minus separation_min_m itself, no widening, what a safe stop is priced on.
+    minus separation_min_m itself, no widening, what a safe stop is priced on;
+    neighbours_ne_m (N, S, 2), the predictions it was measured to (N = 0:
+    none), and separation_min_m, for pricing the stop that is no candidate:
+    the propeller stopped now (:func:`stop_now_margins_m`).
     """
 
     clearance_m: NDArray[np.float64]
@@ -187,6 +194,8 @@ class Constraints:
     separation_now_m: float = math.inf
     clearance_now_m: NDArray[np.float64] | None = None  # None: the start is taken to be clear
     separation_hull_m: NDArray[np.float64] | None = None  # None: the tube margin
+    neighbours_ne_m: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 0, 2)))
+    separation_min_m: float = 0.0
 
     def required_m(self, scale: float) -> NDArray[np.float64]:
         """(M,) the clearance kept from each obstacle at ``scale`` of its d_s: min(d_s, max(floor, scale d_s))."""
@@ -364,6 +373,7 @@ def evaluate_candidates(
     clearance, safety, centers, radii = np.empty((0, K)), np.empty(0), np.empty((0, 2)), np.empty(0)
     sep_margin, cohesion_ok = np.full(K, np.inf), everywhere
     sep_hull, sep_now, clearance_now = sep_margin, math.inf, None
+    nb = np.empty((0, times.size, 2))
     reach = tables.max_reach_m + config.obstacle_margin_m
     near = _near_obstacles(context.obstacles, est, reach, current_ne_mps, tables.horizon_s)
     costs_path = _world_path(cloud, est, times, current_ne_mps) if near or context.neighbours else zeros[None, None]
@@ -420,6 +430,8 @@ def evaluate_candidates(
             separation_now_m=sep_now,
             clearance_now_m=clearance_now,
             separation_hull_m=sep_hull,
+            neighbours_ne_m=nb,
+            separation_min_m=config.separation_min_m,
         ),
         cloud=cloud,
         start=est,
@@ -531,21 +543,60 @@ SAFE_STOP_TAIL_SAMPLES = 8
 """Points of the coast after the horizon that a safe stop is priced at (evenly over the tail)."""
 
 
+def _safe_stop_tail_times_s(tail_s: float) -> NDArray[np.float64]:
+    return np.linspace(tail_s / SAFE_STOP_TAIL_SAMPLES, tail_s, SAFE_STOP_TAIL_SAMPLES)
+
+
 def _safe_stop_tail_ne_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
     """(T+1, 2, K) each candidate's end and its coast and drift after it, propeller stopped."""
     cloud, est = costs.cloud, costs.start
     end = costs.path_ne_m[-1]  # (2, K)
-    tail_times = np.linspace(tail_s / SAFE_STOP_TAIL_SAMPLES, tail_s, SAFE_STOP_TAIL_SAMPLES)
     tail = coast_tail_ne_m(
-        end, est.psi_rad + cloud.pose[-1, 2, :], cloud.velocity[0], costs.current_ne_mps, tail_times, drag_per_m
+        end,
+        est.psi_rad + cloud.pose[-1, 2, :],
+        cloud.velocity[0],
+        costs.current_ne_mps,
+        _safe_stop_tail_times_s(tail_s),
+        drag_per_m,
     )
     return np.concatenate([end[None], tail])
+
+
+def stop_now_ne_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> NDArray[np.float64]:
+    """(S+1+T, 2) the propeller stopped now, the heading held: the start, the horizon's samples, the tail's."""
+    est = costs.start
+    times = np.concatenate([costs.sample_times_s, costs.sample_times_s[-1] + _safe_stop_tail_times_s(tail_s)])
+    coast = coast_tail_ne_m(
+        np.array([[est.x_m], [est.y_m]]),
+        np.array([est.psi_rad]),
+        np.array([est.u_mps]),
+        costs.current_ne_mps,
+        times,
+        drag_per_m,
+    )[:, :, 0]
+    return np.concatenate([[[est.x_m, est.y_m]], coast])
+
+
+def _end_margins_m(
+    c: Constraints, horizon_end_ne_m: NDArray[np.float64], drift_end_ne_m: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(K,) where each stop leaves the vehicle: the least, over the obstacles' floors at the drift's end
+    and the neighbours' separation at the horizon's end (their predictions go no further), of the margin
+    (m); zeros with neither near.  Ends (2, K)."""
+    end = np.full(horizon_end_ne_m.shape[1], np.inf)
+    if c.safety_m.size:
+        last = obstacle_clearance_m(drift_end_ne_m[None].repeat(2, axis=0), c.centers_ne_m, c.radii_m)
+        end = np.minimum(end, (last - c.required_m(0.0)[:, None]).min(axis=0))
+    if c.neighbours_ne_m.shape[0]:
+        gap = horizon_end_ne_m[None] - c.neighbours_ne_m[:, -1, :, None]  # (N, 2, K)
+        end = np.minimum(end, np.hypot(gap[:, 0], gap[:, 1]).min(axis=0) - c.separation_min_m)
+    return np.where(np.isfinite(end), end, 0.0)
 
 
 def safe_stop_margins_m(
     costs: CandidateCosts, drag_per_m: float, tail_s: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(K,) each candidate's worst margin to what is never given up, and (K,) where its drift leaves it.
+    """(K,) each candidate's worst margin to what is never given up, and (K,) where its stop leaves it.
 
     The worst margin is the least, over its path and the coast and drift
     that follow the horizon with the propeller stopped
@@ -553,36 +604,65 @@ def safe_stop_margins_m(
     each neighbour's prediction beyond separation_min_m over the horizon (not
     the widened tube: a safe stop weighs the rock and the neighbour on the
     same footing, and a tube widened by a stale report would drive it from a
-    guess onto a rock), and each obstacle's clearance minus its floor.  The
-    end margin is the least obstacle clearance less its floor at the drift's
-    last point (zeros with no obstacle near).  Larger is safer (m).
+    guess onto a rock), and each obstacle's clearance minus its floor.  Where
+    it leaves the vehicle: :func:`_end_margins_m`.  Larger is safer (m).
     """
     c = costs.constraints
     worst = c.hull_margin_m.copy()
+    tail = _safe_stop_tail_ne_m(costs, drag_per_m, tail_s)
+    end = _end_margins_m(c, costs.path_ne_m[-1], tail[-1])
     if c.safety_m.size == 0:
-        return worst, np.zeros(costs.J.shape[0])
+        return worst, end
     floor = c.required_m(0.0)[:, None]
     worst = np.minimum(worst, (c.clearance_m - floor).min(axis=0))
-    tail = _safe_stop_tail_ne_m(costs, drag_per_m, tail_s)
     drift = obstacle_clearance_m(tail, c.centers_ne_m, c.radii_m)  # (M, K)
-    last = obstacle_clearance_m(tail[-1:].repeat(2, axis=0), c.centers_ne_m, c.radii_m)  # (M, K), the point
-    return np.minimum(worst, (drift - floor).min(axis=0)), (last - floor).min(axis=0)
+    return np.minimum(worst, (drift - floor).min(axis=0)), end
+
+
+def stop_now_margins_m(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> tuple[float, float]:
+    """The worst margin and the end margin of stopping the propeller now (:func:`stop_now_ne_m`), priced as
+    :func:`safe_stop_margins_m` prices a candidate's stop."""
+    c = costs.constraints
+    path = stop_now_ne_m(costs, drag_per_m, tail_s)
+    s = costs.sample_times_s.size
+    worst = math.inf
+    if c.neighbours_ne_m.shape[0]:
+        gap = path[1 : s + 1][None] - c.neighbours_ne_m  # (N, S, 2)
+        worst = float(np.hypot(gap[..., 0], gap[..., 1]).min()) - c.separation_min_m
+    if c.safety_m.size:
+        clear = obstacle_clearance_m(path[:, :, None], c.centers_ne_m, c.radii_m)[:, 0]  # (M,)
+        worst = min(worst, float((clear - c.required_m(0.0)).min()))
+    end = float(_end_margins_m(c, path[s][:, None], path[-1][:, None])[0])
+    return worst, end
+
+
+STOP_NOW = -1
+"""The safe stop that is no candidate: the propeller stopped now, the heading held (:func:`stop_now_ne_m`)."""
 
 
 def safe_stop_index(costs: CandidateCosts, drag_per_m: float, tail_s: float) -> int:
-    """The safe stop: among the candidates as safe as the safest, the one whose drift ends clearest.
+    """The safe stop: among the stops as safe as the safest, the one that leaves the vehicle clearest.
 
-    As safe: a worst margin (path, coast and drift) within RECOVERY_TOLERANCE_M
+    The stops are each candidate's (its horizon, then the propeller
+    stopped) and ``STOP_NOW``, the propeller stopped at once.  Every
+    candidate keeps at least half the reference's rpm over its horizon: a
+    vehicle behind one that had stopped, in safe stops re-chosen every
+    Delta, crept on into it at 0.5 m/s (gen-paper-127-short, 0.1 m).  As
+    safe: a worst margin (path, coast and drift) within RECOVERY_TOLERANCE_M
     of the largest.  Inside an obstacle's floor already, every candidate's
     worst is where it starts, and the largest worst alone picked by cost: a
     vehicle drifted 4 m into a rock crept 4 m deeper at the slowest
-    propeller (gen-paper-1007-short).  Where the drift ends tells them apart,
-    and takes the way out.  Ties go to the lower J.
+    propeller (gen-paper-1007-short).  Where the stop leaves it tells them
+    apart, and takes the way out.  Ties go to the lower J (STOP_NOW's is
+    infinite).
     """
     margin, end = safe_stop_margins_m(costs, drag_per_m, tail_s)
-    J = np.where(np.isfinite(costs.J), costs.J, np.inf)
+    now_margin, now_end = stop_now_margins_m(costs, drag_per_m, tail_s)
+    margin, end = np.append(margin, now_margin), np.append(end, now_end)
+    J = np.append(np.where(np.isfinite(costs.J), costs.J, np.inf), np.inf)
     as_safe = margin >= margin.max() - RECOVERY_TOLERANCE_M
-    return int(np.lexsort((J, -end, ~as_safe))[0])
+    k = int(np.lexsort((J, -end, ~as_safe))[0])
+    return STOP_NOW if k == J.size - 1 else k
 
 
 @dataclass(frozen=True)
@@ -701,19 +781,24 @@ class AsMpc:
             cost_min = safety = math.nan
         if relaxed.relaxation is not Relaxation.NONE:
             self.relaxations[relaxed.relaxation] += 1
-        rpm, rudder = costs.cloud.first_command[k]
         times = self._plan_times
-        chosen = place_cloud(costs.cloud.pose[:, :, k : k + 1], est.x_m, est.y_m, est.psi_rad, times[1:], current)
+        if k == STOP_NOW:
+            rpm, rudder = 0.0, coast_rudder_rad(est, est.psi_rad, self.tables.coefficients.rudder_max_rad)
+            path = stop_now_ne_m(costs, self._drag_per_m, self.config.safe_stop_tail_s)[: times.size]
+        else:
+            rpm, rudder = costs.cloud.first_command[k]
+            chosen = place_cloud(costs.cloud.pose[:, :, k : k + 1], est.x_m, est.y_m, est.psi_rad, times[1:], current)
+            path = np.concatenate([[[est.x_m, est.y_m]], chosen[:, :2, 0]])
         clamped = costs.speed is not None and costs.speed.clamped
         self.speed_clamps += clamped
         return _Plan(
             t0_s=est.t_s,
             index=k,
-            path_ne_m=np.concatenate([[[est.x_m, est.y_m]], chosen[:, :2, 0]]),
+            path_ne_m=path,
             times_s=times,
             rpm=float(rpm),
             rudder_rad=float(rudder),
-            cost=float(costs.J[k]),
+            cost=math.nan if k == STOP_NOW else float(costs.J[k]),
             cost_min=cost_min,
             n_feasible=n_feasible,
             status=status,

@@ -165,7 +165,7 @@ class ControlDecision:
     status: ControlStatus
     relooked: bool  # this step ran the lookup (or the solve)
     reason: DecisionReason
-    chosen_index: int = -1
+    chosen_index: int = -1  # the candidate applied; -1: none (a baseline, or a safe stop of the propeller now)
     cost: float = math.nan  # J of the applied candidate
     cost_min: float = math.nan  # J*
     n_feasible: int = 0
