@@ -39,7 +39,7 @@ def test_the_heading_error_wraps_and_the_rudder_saturates() -> None:
     assert coast_rudder_rad(est(0.0, -40.0), 0.0, MAX) == MAX
 
 
-# Which heading a coast holds: the one it stopped on, unless that runs it into what it sees.
+# Which heading a coast holds: the one it began on, unless that runs it into what it sees.
 
 DRAG = 0.0516  # 1/m, the REMUS 100's coast_drag_per_m
 TIMES = np.linspace(1.0, 15.0, 15)
@@ -73,7 +73,7 @@ def test_a_coast_is_priced_against_a_rock_by_the_floor() -> None:
     assert ahead < 0.0 and away == pytest.approx(10.0 - 1.5)
 
 
-def test_a_coast_that_keeps_clear_holds_the_heading_it_stopped_on() -> None:
+def test_a_coast_that_keeps_clear_holds_the_heading_it_began_on() -> None:
     assert clear_coast_heading_rad(0.3, None, lambda h: np.ones_like(h), 0.25) == 0.3
 
 
@@ -89,9 +89,9 @@ def test_a_coast_that_would_not_keep_clear_turns_by_the_least_that_does_best() -
 
 
 def test_a_coast_keeps_the_heading_it_turned_to_while_that_keeps_clear() -> None:
-    # the turned-to heading is priced first; the stopped-on heading here keeps clear too
+    # the turned-to heading is priced first; the one it began on here keeps clear too
     assert clear_coast_heading_rad(0.0, 1.0, lambda h: np.ones_like(h), 0.25) == 1.0
 
 
-def test_a_turned_to_heading_that_no_longer_keeps_clear_gives_way_to_the_stopped_on_one() -> None:
+def test_a_turned_to_heading_that_no_longer_keeps_clear_gives_way_to_the_one_it_began_on() -> None:
     assert clear_coast_heading_rad(0.0, 1.0, lambda h: np.where(h == 1.0, -1.0, 1.0), 0.25) == 0.0

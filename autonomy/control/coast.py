@@ -10,21 +10,23 @@ estimate:
 
     delta = sat(k_psi wrap(psi_hold - psi) - k_r r,  +-delta_max)
 
-Which heading.  The one it had when the propeller stopped, so that the
-coast runs straight on, as a neighbour tracking its hull predicts it
-(autonomy/formation/contacts.py), unless that coast would carry it within
-the hard separation of a hull it sees or the floor of a mapped rock
-(``separation_min_m``, ``safety_floor_m``): then, within 90 deg of it, the
-heading whose coast keeps the largest margin, the nearest of those as good
-(:func:`clear_coast_heading_rad`).  Holding the path's heading instead (a
-first rule) turned vehicles that stopped off the path's line into each
-other: the loiter circles of two slots 12 m apart overlap, and in
-acoustic-silence-long two vehicles that stopped on theirs 5 s apart, both
-heading north-west, both turned east through the coast and came up 0.8 m
-apart.  Only what the vehicle sees is kept clear of (its contacts, the
-map): a neighbour's NAV, seconds old and dead-reckoned at the speed it flew
-before it too stopped, would turn every vehicle at the end of the path away
-from the ones behind it.
+Which heading.  Flying the path, the path's: the fleet shares it, and
+coasts on it side by side (one that held its own heading, caught
+mid-correction, crossed into its wing at the end of gen-legs-46-short).
+Circling its own slot when the propeller stopped (a hold, or a RECOVERY
+entered there), the one it had: the loiter circles of two slots 12 m apart
+overlap, and in acoustic-silence-long two vehicles that stopped on theirs
+5 s apart, both heading north-west, both turned east to the path's heading
+and came up 0.8 m apart; straight on is also what a neighbour tracking the
+hull predicts (autonomy/formation/contacts.py).  Either is left only when
+its coast would carry the vehicle within the hard separation of a hull it
+sees or the floor of a mapped rock (``separation_min_m``,
+``safety_floor_m``): then, within 90 deg of it, the heading whose coast
+keeps the largest margin, the nearest of those as good
+(:func:`clear_coast_heading_rad`).  Only what the vehicle sees is kept
+clear of (its contacts, the map): a neighbour's NAV, seconds old and
+dead-reckoned at the speed it flew before it too stopped, would turn every
+vehicle at the end of the path away from the ones behind it.
 
 Signs: the rudder is starboard-positive, and a starboard rudder turns the
 vehicle to starboard (positive r; vehicle_model.steady_turn: +5 deg at

@@ -324,8 +324,8 @@ class VehicleLoop:
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
         self._contacts: dict[int, ContactTrack] = {}  # each neighbour's hull as the range finder tracks it
-        # A coast's headings (control/coast.py): the one it had when the propeller stopped, and the one it
-        # turned to, off that, to keep clear (None: none).
+        # A coast's headings (control/coast.py): the one it began on, and the one it turned to, off that,
+        # to keep clear (None: none).
         self._coast_from: float | None = None
         self._coast_held: float | None = None
         # The sweep's current run of returns on one surface: those not yet known to be a rock's, the last
@@ -923,15 +923,17 @@ class VehicleLoop:
         from is not held up: there is nothing to judge by.
         """
         if vehicle_id == self.id:
-            start, heading, speed, age = (est.x_m, est.y_m), est.psi_rad, max(est.u_mps, 0.0), 0.0
+            start, speed, age = (est.x_m, est.y_m), max(est.u_mps, 0.0), 0.0
         elif (r := self._neighbour_reports.get(vehicle_id)) is not None:
-            start, heading, speed, age = r.position_ne_m, r.heading_rad, r.speed_mps, max(t_s - r.t_s, 0.0)
+            start, speed, age = r.position_ne_m, r.speed_mps, max(t_s - r.t_s, 0.0)
         else:
             return True
         obstacles = self.avoid.obstacles
         if not obstacles:
             return True
-        # Coasting up, the rudder holds the heading it stopped on (_steer); or, had it no way on, the water alone.
+        # Coasting up from a path mode, the rudder holds the path's heading (_steer); or, with no way on, the
+        # water alone.
+        heading = path_heading_rad(self.path, self.path.project_sigma_m(*start))
         times = age + np.linspace(0.0, SURFACE_DRIFT_S, 25)
         drift = coast_tail_ne_m(
             np.array([[start[0], start[0]], [start[1], start[1]]]),
@@ -1065,7 +1067,7 @@ class VehicleLoop:
             # fault-dvl-dropout-long, the first up curled 7 m across into the slot of the last one,
             # arriving).  Only IDLE and ABORT (FINS_NEUTRAL) centre the fins.
             neutral = mode in (MissionMode.IDLE, MissionMode.ABORT)
-            rudder = 0.0 if neutral else self._coast_rudder_rad(t_s, est)
+            rudder = 0.0 if neutral else self._coast_rudder_rad(t_s, est, slot.heading_rad)
             self._command = ActuatorCommand(t_s, 0.0, rudder)
             self.board.send(self._command)
             return slot.point_ne_m, None
@@ -1080,7 +1082,7 @@ class VehicleLoop:
             h = leg.heading_rad
             short_m = (slot.point_ne_m[0] - est.x_m) * math.cos(h) + (slot.point_ne_m[1] - est.y_m) * math.sin(h)
             if short_m < HOLD_RADIUS_M:
-                self._command = ActuatorCommand(t_s, 0.0, self._coast_rudder_rad(t_s, est))
+                self._command = ActuatorCommand(t_s, 0.0, self._coast_rudder_rad(t_s, est, h))
                 self.board.send(self._command)
                 return slot.point_ne_m, None
             leg = LegReference(leg.start_ne_m, leg.end_ne_m, leg.along_m, leg.t_s, 0.8)
@@ -1111,12 +1113,16 @@ class VehicleLoop:
         decision, self._command = steer(self.controller, t_s, est, leg, context, self.board)
         return slot.point_ne_m, decision
 
-    def _coast_rudder_rad(self, t_s: float, est: Estimate) -> float:
-        """The rudder of a coast: on the heading it stopped on, or off it to keep clear (control/coast.py)."""
+    def _coast_rudder_rad(self, t_s: float, est: Estimate, path_heading_rad: float) -> float:
+        """The rudder of a coast: on the heading it began on, or off it to keep clear (control/coast.py)."""
         mpc = self.setup.controller_settings.ras_mpc
         if self._coast_from is None:
-            self._coast_from = est.psi_rad
-        stopped_on = self._coast_from
+            # Flying the path, the fleet shares its heading and coasts on it side by side (one that held
+            # its own, mid-correction, crossed into its wing at the end of gen-legs-46-short); circling
+            # its own slot (a hold, or the RECOVERY it ended it in) a vehicle shares none, and holds its own.
+            circling = self.mode is MissionMode.RECOVERY or (self.mode is MissionMode.LOITER and not self._assembling())
+            self._coast_from = est.psi_rad if circling else path_heading_rad
+        began_on = self._coast_from
         times = np.linspace(1.0, COAST_LOOKAHEAD_S, int(COAST_LOOKAHEAD_S))
         hulls = contact_predictions(self._contacts, t_s, times)
         obstacles = self.avoid.obstacles
@@ -1139,8 +1145,8 @@ class VehicleLoop:
                 mpc.safety_floor_m,
             )
 
-        heading = clear_coast_heading_rad(stopped_on, self._coast_held, margin_of, RECOVERY_TOLERANCE_M)
-        self._coast_held = None if heading == stopped_on else heading
+        heading = clear_coast_heading_rad(began_on, self._coast_held, margin_of, RECOVERY_TOLERANCE_M)
+        self._coast_held = None if heading == began_on else heading
         return coast_rudder_rad(est, heading, self._k.rudder_max_rad)
 
     def _neighbour_progress(self) -> dict[int, ProgressState]:
