@@ -26,6 +26,7 @@ from autonomy.control import (
 )
 from autonomy.control.baselines import LosPid, LosPidConfig
 from autonomy.control.cost import (
+    circles_ne_m,
     cohesion_penalty,
     command_change_penalty,
     control_cost,
@@ -216,6 +217,17 @@ def test_a_path_that_cuts_a_disc_between_two_samples_has_negative_clearance() ->
     # both samples are 3 m from the circle's centre line; the segment between them crosses it
     clearance = obstacle_clearance_m(path, np.array([[0.0, 7.5]]), np.array([1.0]))
     assert clearance[0, 0] < 0.0
+
+
+def test_no_obstacles_give_empty_circle_arrays_that_clear_nothing() -> None:
+    centers, radii = circles_ne_m(())
+    assert centers.shape == (0, 2) and radii.shape == (0,)
+    assert obstacle_clearance_m(np.zeros((2, 2, 3)), centers, radii).shape == (0, 3)
+
+
+def test_circle_arrays_keep_the_obstacles_order() -> None:
+    centers, radii = circles_ne_m((CircleObstacle((1.0, 2.0), 3.0, 4.0), CircleObstacle((5.0, 6.0), 7.0, 4.0)))
+    assert centers.tolist() == [[1.0, 2.0], [5.0, 6.0]] and radii.tolist() == [3.0, 7.0]
 
 
 def test_j_is_the_sum_of_its_terms(tables: LookupTables) -> None:

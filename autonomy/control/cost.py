@@ -17,6 +17,7 @@ V blended with the near-field quadratic (:mod:`autonomy.lookup.near_field`).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,10 +25,12 @@ from numpy.typing import NDArray
 
 from autonomy.lookup.obstacle_field import TravelTimeField
 from autonomy.lookup.tables import SpeedBlend, StraightValues, ValueTable
+from autonomy.records import CircleObstacle
 from bridge.angles import wrap_pi
 
 __all__ = [
     "LegSituation",
+    "circles_ne_m",
     "coast_distance_m",
     "coast_tail_ne_m",
     "cohesion_penalty",
@@ -207,6 +210,15 @@ def command_change_penalty(
     b = (last_rudder_rad - first_rudder_rad) / span_rad
     out: FloatArray = weight * (a * a + b * b)
     return out
+
+
+def circles_ne_m(obstacles: Iterable[CircleObstacle]) -> tuple[FloatArray, FloatArray]:
+    """(M, 2) the circles' centres (north, east; m) and (M,) their radii (m), as :func:`obstacle_clearance_m`
+    takes them; M = 0 for none."""
+    circles = list(obstacles)
+    centers = np.array([o.center_ne_m for o in circles], dtype=np.float64).reshape(-1, 2)
+    radii = np.array([o.radius_m for o in circles], dtype=np.float64).reshape(-1)
+    return centers, radii
 
 
 def obstacle_clearance_m(path_ne_m: FloatArray, centers_ne_m: FloatArray, radii_m: FloatArray) -> FloatArray:

@@ -52,6 +52,7 @@ from autonomy.control.coast import coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, MpcConfig
 from autonomy.control.cost import (
     LegSituation,
+    circles_ne_m,
     coast_tail_ne_m,
     cohesion_penalty,
     command_change_penalty,
@@ -378,8 +379,7 @@ def evaluate_candidates(
     near = _near_obstacles(context.obstacles, est, reach, current_ne_mps, tables.horizon_s)
     costs_path = _world_path(cloud, est, times, current_ne_mps) if near or context.neighbours else zeros[None, None]
     if near:
-        centers = np.array([o.center_ne_m for o in near])
-        radii = np.array([o.radius_m for o in near])
+        centers, radii = circles_ne_m(near)
         safety = np.array([o.safety_m for o in near])
         clearance = obstacle_clearance_m(costs_path, centers, radii)  # (M, K)
         obstacle = obstacle_penalty(clearance, safety, config.obstacle_margin_m, config.obstacle_weight)

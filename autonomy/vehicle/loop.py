@@ -42,7 +42,7 @@ import numpy as np
 from autonomy.control import ControlContext, Controller, make_controller
 from autonomy.control.coast import COAST_LOOKAHEAD_S, clear_coast_heading_rad, coast_margins_m, coast_rudder_rad
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
-from autonomy.control.cost import coast_tail_ne_m, obstacle_clearance_m
+from autonomy.control.cost import circles_ne_m, coast_tail_ne_m, obstacle_clearance_m
 from autonomy.control.mpc import RECOVERY_TOLERANCE_M
 from autonomy.control.path import Path, corner_radius_m
 from autonomy.control.types import ControlDecision, ControlStatus, LegReference, Relaxation
@@ -943,9 +943,7 @@ class VehicleLoop:
             times,
             self._k.coast_drag_per_m,
         )
-        centers = np.array([o.center_ne_m for o in obstacles])
-        radii = np.array([o.radius_m for o in obstacles])
-        clearance = float(obstacle_clearance_m(drift, centers, radii).min())
+        clearance = float(obstacle_clearance_m(drift, *circles_ne_m(obstacles)).min())
         clear = clearance >= self.setup.controller_settings.ras_mpc.safety_floor_m
         if not clear and self._surface_put_off != self._surfacings[0] and self.log is not None:
             self.log.log_event(
@@ -1125,10 +1123,8 @@ class VehicleLoop:
         began_on = self._coast_from
         times = np.linspace(1.0, COAST_LOOKAHEAD_S, int(COAST_LOOKAHEAD_S))
         hulls = contact_predictions(self._contacts, t_s, times)
-        obstacles = self.avoid.obstacles
         hulls_ne_m = np.array([h.positions_ne_m for h in hulls]).reshape(-1, times.size, 2)
-        centers = np.array([o.center_ne_m for o in obstacles]).reshape(-1, 2)
-        radii = np.array([o.radius_m for o in obstacles]).reshape(-1)
+        centers, radii = circles_ne_m(self.avoid.obstacles)
 
         def margin_of(headings_rad: np.ndarray) -> np.ndarray:
             return coast_margins_m(
