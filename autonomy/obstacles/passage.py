@@ -68,6 +68,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import NDArray
 
+from autonomy.control.cost import circles_ne_m
 from autonomy.records import CircleObstacle
 from bridge.errors import InputError
 
@@ -359,8 +360,7 @@ def _gate_crosses_another(obstacles: Sequence[CircleObstacle], i: int, j: int) -
     u = (c2 - c1) / span
     g1 = c1 + o1.radius_m * u
     others = [k for k in range(len(obstacles)) if k not in (i, j)]
-    centres = np.array([obstacles[k].center_ne_m for k in others], dtype=np.float64)
-    radii = np.array([obstacles[k].radius_m for k in others], dtype=np.float64)
+    centres, radii = circles_ne_m(obstacles[k] for k in others)
     s = np.clip((centres - g1) @ u, 0.0, gap)
     nearest = g1 + s[:, None] * u
     return bool(np.any(np.hypot(*(centres - nearest).T) < radii))

@@ -1111,7 +1111,7 @@ class VehicleLoop:
         decision, self._command = steer(self.controller, t_s, est, leg, context, self.board)
         return slot.point_ne_m, decision
 
-    def _coast_rudder_rad(self, t_s: float, est: Estimate, path_heading_rad: float) -> float:
+    def _coast_rudder_rad(self, t_s: float, est: Estimate, heading_on_path_rad: float) -> float:
         """The rudder of a coast: on the heading it began on, or off it to keep clear (control/coast.py)."""
         mpc = self.setup.controller_settings.ras_mpc
         if self._coast_from is None:
@@ -1119,7 +1119,7 @@ class VehicleLoop:
             # its own, mid-correction, crossed into its wing at the end of gen-legs-46-short); circling
             # its own slot (a hold, or the RECOVERY it ended it in) a vehicle shares none, and holds its own.
             circling = self.mode is MissionMode.RECOVERY or (self.mode is MissionMode.LOITER and not self._assembling())
-            self._coast_from = est.psi_rad if circling else path_heading_rad
+            self._coast_from = est.psi_rad if circling else heading_on_path_rad
         began_on = self._coast_from
         times = np.linspace(1.0, COAST_LOOKAHEAD_S, int(COAST_LOOKAHEAD_S))
         hulls = contact_predictions(self._contacts, t_s, times)
