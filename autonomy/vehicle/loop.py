@@ -877,7 +877,7 @@ class VehicleLoop:
         travel ahead of it), and sized for the wider pattern the shift would take the whole formation
         round the outside instead.
         """
-        return self.avoid.shift(self.path, self._extents[self.formation.pattern][1])
+        return self.avoid.slid_shift(self.path, self._extents[self.formation.pattern][1], t_s)
 
     def _ready(self, t_s: float, est: Estimate) -> bool:
         """In LOITER: near its slot, and when assembling at the start also at speed."""
@@ -1005,8 +1005,13 @@ class VehicleLoop:
         return True
 
     def _slot(self, vehicle_id: int, t_s: float) -> SlotReference:
-        """A vehicle's slot now, shifted round the mapped obstacles in the modes that follow the path."""
-        shift = self._shift(t_s) if self.mode in _PATH_MODES else None
+        """A vehicle's slot now, shifted round the mapped obstacles.
+
+        In every mode: the fleet that loitered while one of it surfaced did so at its slots unshifted, 30 m
+        back across the rock the formation was going round, and flew there and back again when A resumed
+        (gen-blocked_gap-159-short).
+        """
+        shift = self._shift(t_s)
         return slot_reference(
             self.path, self.formation, vehicle_id, self.progress, t_s, shift=None if shift is None else shift.at
         )
@@ -1017,6 +1022,9 @@ class VehicleLoop:
 
     def _steer(self, t_s: float, est: Estimate) -> tuple[tuple[float, float], ControlDecision | None]:
         mode = self.mode
+        # The slots' shift slides on in every mode, so that a vehicle back on the path from a surfacing or a
+        # hold finds it where the map has it, not a minute behind and leaping there.
+        self._shift(t_s)
         # At the end of the path each vehicle surfaces when D reaches it, up to a TDMA cycle after the
         # coordinator's: one that stopped its propeller at once would be run into by the others, still
         # flying their slots in A.  So it keeps flying its slot on the way up and stops once surfaced.
