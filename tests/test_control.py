@@ -479,7 +479,7 @@ def test_a_neighbour_in_the_way_makes_candidates_through_it_infeasible(tables: L
     fastest = int(np.argmax(free.path_ne_m[-1, 0]))
     parked = np.repeat(free.path_ne_m[-1:, :, fastest], len(tables.sample_times_s), axis=0)  # (S, 2)
     nb = ControlContext(neighbours=(NeighbourPrediction(2, 0.0, parked),))  # stopped where the fastest ends
-    cfg = MpcConfig(separation_min_m=1.0, separation_soft_m=4.0)
+    cfg = MpcConfig(separation_min_m=1.0, separation_soft_m=4.0, separation_growth_mps=0.0)  # a fixed 1 m tube
     costs = evaluate_candidates(tables, est, LEG, cfg, (0.0, 0.0), nb)
     assert not costs.feasible[fastest]
     assert costs.feasible.any()  # the slower candidates stop short of it

@@ -58,6 +58,15 @@ class MpcConfig(Settings):
     predicted position, widened by separation_growth_mps per second of the
     report's age (up to separation_growth_max_s of it), is never given up.  The safe stop prices each candidate
     coasting on for safe_stop_tail_s after its horizon with the current.
+
+    The growth is what a neighbour's dead reckoning is off by: measured over
+    twelve generated missions (issue 20, session 8), relative to this
+    vehicle's own estimate, its median error is 1.4 m on a report under 3 s
+    old, 2.6 m at 6-10 s and 4.3 m at 10-15 s: about 0.3 m/s.  (0.03 m/s, a
+    first guess, left a 10 s old neighbour 4.3 m of tube that its median
+    error alone used up.)  It stops at 13 s, 4 m wider (an 8 m tube): slots
+    are 10-13 m apart, and an older report's tube would cover the slot of the
+    vehicle keeping clear of it.
     """
 
     relax_rho: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.01
@@ -67,8 +76,8 @@ class MpcConfig(Settings):
     obstacle_margin_m: Positive = 10.0
     obstacle_weight: NonNegative = 500.0
     separation_min_m: Positive = 4.0
-    separation_growth_mps: NonNegative = 0.03
-    separation_growth_max_s: NonNegative = 60.0
+    separation_growth_mps: NonNegative = 0.3
+    separation_growth_max_s: NonNegative = 13.0
     separation_soft_m: Positive = 8.0
     separation_weight: NonNegative = 200.0
     cohesion_weight: NonNegative = 0.2
