@@ -852,6 +852,16 @@ def test_a_link_lost_for_good_trips_the_hold_at_120_s_and_the_recovery_at_600_s_
 
 @pytest.mark.xdist_group("flight-acoustic-silence-long")
 @pytest.mark.slow
+def test_a_link_lost_for_good_keeps_the_vehicles_3_m_apart_through_their_eight_minutes_hold(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    # each holds on the one velocity from where it is: the slots, from copies of the virtual point that
+    # went on apart for two minutes of silence, had them 1.1 m apart
+    assert _summary(_flown("acoustic-silence-long", tmp_path_factory))["min_separation_m"] >= 3.0
+
+
+@pytest.mark.xdist_group("flight-acoustic-silence-long")
+@pytest.mark.slow
 def test_a_link_lost_for_good_holds_each_vehicle_in_loiter_then_ends_its_mission_in_recovery(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:

@@ -203,6 +203,22 @@ def loiter_leg(slot_ne_m: tuple[float, float], t_s: float) -> LegReference:
     return LegReference(start_ne_m=point, end_ne_m=end, along_m=0.0, t_s=t_s, speed_mps=LOITER_SPEED_MPS)
 
 
+def link_hold_leg(position_ne_m: tuple[float, float], t_s: float) -> LegReference:
+    """The lost link's hold: from where the vehicle is, the loiter's velocity at ``t_s`` (the same heading,
+    turning at LOITER_SPEED_MPS / LOITER_RADIUS_M, and speed on every vehicle).
+
+    Vehicles that fly one velocity keep their positions relative to one another, wherever each is.  A
+    loiter round the slot needs the slots to agree, and while the link is silent every vehicle's copy of
+    the virtual point goes on by itself (each waits for its own lag only): two minutes on, when the hold
+    began, vehicles 1 and 2 of fault-acoustic-silence-long circled slots 4.3 m apart where the pattern
+    has them 12 m, and 1 and 3 passed at 1.1 m.  And a vehicle that gave way or began the hold a TDMA
+    slot late is displaced, not sent after a point on its circle across the others' (at 2 m/s there).
+    """
+    heading = LOITER_SPEED_MPS / LOITER_RADIUS_M * t_s + math.pi / 2.0  # loiter_leg's tangent
+    end = (position_ne_m[0] + 100.0 * math.cos(heading), position_ne_m[1] + 100.0 * math.sin(heading))
+    return LegReference(start_ne_m=position_ne_m, end_ne_m=end, along_m=0.0, t_s=t_s, speed_mps=LOITER_SPEED_MPS)
+
+
 @dataclass(frozen=True)
 class VehicleSetup:
     """What one vehicle knows before the mission: itself, its fleet, the mission.
@@ -1079,7 +1095,9 @@ class VehicleLoop:
             return slot.point_ne_m, None
         self._leg = slot_leg_index(self.path, self._leg, est.x_m, est.y_m, est.u_mps)
         leg = slot_leg_reference(self.path, self._leg, slot)
-        if mode is MissionMode.LOITER and not self._assembling():
+        if mode is MissionMode.LOITER and self.mission.automaton.link_hold:
+            leg = link_hold_leg((est.x_m, est.y_m), t_s)
+        elif mode is MissionMode.LOITER and not self._assembling():
             leg = loiter_leg(slot.point_ne_m, t_s)
         elif leg.speed_mps < HOLD_SPEED_MPS:
             # The slot is (nearly) still: at the end of the path, or held. An AUV cannot hover, so it
