@@ -9,7 +9,7 @@ import pytest
 
 from autonomy.control.path import Path
 from autonomy.formation import FormationState, Pattern, ProgressState, slot_leg_reference, slot_reference
-from autonomy.obstacles.corridor import blocked_intervals, kept_side_m, lateral_shift, nearest_free_m, spread_shift
+from autonomy.obstacles.corridor import blocked_intervals, lateral_shift, nearest_free_m, spread_shift
 from autonomy.records import CircleObstacle
 from bridge.errors import InputError
 
@@ -52,29 +52,6 @@ def test_a_free_target_keeps_the_slack_from_its_stretchs_edges() -> None:
     assert nearest_free_m(np.array([-10.0]), np.array([-1.0]), slack_m=2.0) == 1.0
     assert nearest_free_m(np.array([-10.0, 3.0]), np.array([-1.0, 9.0]), slack_m=2.0) == 1.0  # gap -1..3: middle
     assert nearest_free_m(np.array([-10.0]), np.array([-5.0]), slack_m=2.0) == 0.0
-
-
-def test_with_no_shift_before_the_kept_side_is_the_nearest_free_point() -> None:
-    for lo, hi in (([-12.0], [4.0]), ([-3.0], [20.0]), ([-10.0, 8.0], [6.0, 30.0]), ([-10.0], [-5.0]), ([-6.0], [6.0])):
-        a, b = np.array(lo), np.array(hi)
-        assert kept_side_m(a, b, 2.0, 0.0) == nearest_free_m(a, b, slack_m=2.0)
-
-
-def test_a_shift_keeps_its_side_of_a_rock_while_that_side_stays_open() -> None:
-    # The block over the path grew to port: the nearest free point is now to starboard (6 + 2), but the
-    # formation is going round to port, and that side is still open.
-    assert nearest_free_m(np.array([-10.0]), np.array([6.0]), slack_m=2.0) == 8.0
-    assert kept_side_m(np.array([-10.0]), np.array([6.0]), 2.0, previous_m=-12.0) == -12.0
-
-
-def test_a_kept_side_comes_back_toward_the_path_within_its_stretch() -> None:
-    # The rock read smaller: the port stretch now reaches -4, and the shift comes in to -6, not out to sea.
-    assert kept_side_m(np.array([-4.0]), np.array([6.0]), 2.0, previous_m=-20.0) == -6.0
-
-
-def test_a_side_that_closes_gives_way_to_the_stretch_nearest_where_the_shift_was() -> None:
-    # -12 is now inside [-20, 6]: port's edge is 8 m away, starboard's 18 m.
-    assert kept_side_m(np.array([-20.0]), np.array([6.0]), 2.0, previous_m=-12.0) == -22.0
 
 
 def test_a_committed_target_is_held_where_the_gap_reads_closed() -> None:

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from autonomy.control.path import Path
 from autonomy.control.types import LegReference
 from autonomy.obstacles.points import WorldPoints
 from autonomy.records import Estimate
-from autonomy.vehicle.avoidance import SHIFT_RATE_MPS, Avoidance, AvoidanceConfig
+from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
 from bridge.acoustic.messages import ObstacleMessage
 from bridge.records import MissionMode
 
@@ -81,15 +80,3 @@ def test_a_walls_parts_go_to_the_link_one_at_a_time_and_only_when_no_obstacle_wa
     assert len({m[0].obstacle_id for m in sent if m}) == parts == sum(len(m) for m in sent)
     # The stalest is sent again after share_every_s.
     assert len(avoid.tick(3.0 + 60.0)) == 1
-
-
-def test_the_slots_shift_slides_to_the_maps_at_a_bounded_rate() -> None:
-    avoid = heard_o2_o3()
-    target = avoid.shift(PATH, TRANSVERSAL_HALF_WIDTH_M)
-    assert target is not None and abs(target.at(310.0)) > 30.0
-    first = avoid.slid_shift(PATH, TRANSVERSAL_HALF_WIDTH_M, 100.0)
-    assert first is not None and first.at(310.0) == 0.0  # it starts from the path, not at the map's
-    later = avoid.slid_shift(PATH, TRANSVERSAL_HALF_WIDTH_M, 110.0)
-    assert later is not None and abs(later.at(310.0)) == pytest.approx(10.0 * SHIFT_RATE_MPS)
-    done = avoid.slid_shift(PATH, TRANSVERSAL_HALF_WIDTH_M, 200.0)
-    assert done is not None and done.at(310.0) == pytest.approx(target.at(310.0))

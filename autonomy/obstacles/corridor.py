@@ -27,11 +27,6 @@ The profile, on a grid of path arc length sigma (``step_m``):
    pattern keeps a little more than d_s plus the margin, and through a
    passage narrower than twice the slack it takes the middle, so that the
    vehicles' tracking and navigation errors are shared by both sides.
-   Once the formation is shifted, a line keeps the side it is on while
-   that stays open: the nearest free point is sought within the free
-   stretch the last profile had there (:func:`kept_side_m`).  The map grows
-   with every sweep, and the free point nearest the path flipped from one
-   side of a rock to the other and back within a second.
 3. The needed shifts spread along the path at most ``max_slope`` metres
    across per metre along (a ramp in and out, the pattern never jumps
    sideways): s = max over sigma' of (need(sigma') - k |sigma - sigma'|)
@@ -54,7 +49,7 @@ from autonomy.formation.reference import path_heading_rad, path_point_ne_m
 from autonomy.records import CircleObstacle
 from bridge.errors import InputError
 
-__all__ = ["LateralShift", "blocked_intervals", "kept_side_m", "lateral_shift", "nearest_free_m", "spread_shift"]
+__all__ = ["LateralShift", "blocked_intervals", "lateral_shift", "nearest_free_m", "spread_shift"]
 
 FloatArray = NDArray[np.float64]
 
@@ -98,27 +93,6 @@ def blocked_intervals(
     return lo, hi
 
 
-def _merged_blocks(lo: FloatArray, hi: FloatArray) -> list[list[float]]:
-    """The intervals [lo_k, hi_k] that are not empty, merged into disjoint blocks in ascending order."""
-    keep = lo < hi
-    order = np.argsort(lo[keep])
-    blocks: list[list[float]] = []
-    for x, y in zip(lo[keep][order], hi[keep][order], strict=True):
-        if blocks and x <= blocks[-1][1]:
-            blocks[-1][1] = max(blocks[-1][1], float(y))
-        else:
-            blocks.append([float(x), float(y)])
-    return blocks
-
-
-def _within_stretch_m(left_m: float, right_m: float, slack_m: float, target_m: float) -> float:
-    """The point of the free stretch (left_m, right_m) nearest ``target_m``, ``slack_m`` from its edges (the middle
-    of a stretch narrower than twice the slack)."""
-    if right_m - left_m <= 2.0 * slack_m:
-        return 0.5 * (left_m + right_m)
-    return min(max(target_m, left_m + slack_m), right_m - slack_m)
-
-
 def nearest_free_m(
     lo: FloatArray, hi: FloatArray, slack_m: float = 0.0, target_m: float = 0.0, committed: bool = False
 ) -> float:
@@ -133,9 +107,18 @@ def nearest_free_m(
     formation is already in, whose gap the map now reads closed here: going
     round the far side would take the slots across a rock).
     """
-    blocks = _merged_blocks(lo, hi)
-    if not blocks:
+    keep = lo < hi
+    if not np.any(keep):
         return target_m
+    order = np.argsort(lo[keep])
+    a, b = lo[keep][order], hi[keep][order]
+    # Merge the intervals into disjoint blocks, then the free point nearest 0 is 0 or a block's edge.
+    blocks: list[list[float]] = []
+    for x, y in zip(a, b, strict=True):
+        if blocks and x <= blocks[-1][1]:
+            blocks[-1][1] = max(blocks[-1][1], float(y))
+        else:
+            blocks.append([float(x), float(y)])
     for i, (x, y) in enumerate(blocks):
         if x <= target_m <= y:
             if committed:
@@ -148,31 +131,9 @@ def nearest_free_m(
     # The target is free: keep the slack from the edges of its free stretch too (the middle if narrower).
     left = max((y for _, y in blocks if y < target_m), default=-math.inf)
     right = min((x for x, _ in blocks if x > target_m), default=math.inf)
-    return _within_stretch_m(left, right, slack_m, target_m)
-
-
-def kept_side_m(lo: FloatArray, hi: FloatArray, slack_m: float, previous_m: float) -> float:
-    """The free point nearest the path (0) in the free stretch the shift was in (``previous_m``), with the slack.
-
-    The side a formation goes round on is kept while it stays open: the free
-    point nearest the path, recomputed on every map update, flipped from one
-    side of a growing rock to the other and back (52, 19 and 52 m to
-    starboard within 1.5 s on gen-blocked_gap-159-short) and the slots, and the
-    vehicles chasing them, with it.  When ``previous_m`` is now blocked, the
-    stretch is the one whose edge is nearest it (the least move; ties to
-    starboard).  With ``previous_m`` 0 this is :func:`nearest_free_m` with
-    the slack.
-    """
-    blocks = _merged_blocks(lo, hi)
-    edges = [-math.inf, *(e for b in blocks for e in b), math.inf]
-    stretches = list(zip(edges[0::2], edges[1::2], strict=True))
-
-    def away(stretch: tuple[float, float]) -> tuple[float, float]:
-        left, right = stretch
-        return (max(left - previous_m, previous_m - right, 0.0), -left)  # ties: the starboard one
-
-    left, right = min(stretches, key=away)
-    return _within_stretch_m(left, right, slack_m, 0.0)
+    if right - left <= 2.0 * slack_m:
+        return 0.5 * (left + right)
+    return min(max(target_m, left + slack_m), right - slack_m)
 
 
 def spread_shift(sigma_m: FloatArray, need_m: FloatArray, max_slope: float) -> FloatArray:
@@ -222,7 +183,6 @@ def lateral_shift(
     max_slope: float = 0.5,
     gate_ne_m: tuple[float, float] | None = None,
     passed_gates_ne_m: Sequence[tuple[float, float]] = (),
-    previous: LateralShift | None = None,
 ) -> LateralShift | None:
     """The formation's shift profile round ``obstacles`` (module docstring); None when the path is clear.
 
@@ -238,10 +198,6 @@ def lateral_shift(
     flown, held the same way: once past, the restored (wider) pattern would
     otherwise read the gap closed behind the formation, and its ramp out of
     the far side of a rock reached forward onto the slots still leaving it.
-    ``previous``: the profile this one replaces (on the map's last update);
-    elsewhere each line keeps the side of the obstacles it had
-    (:func:`kept_side_m`), rather than take the free point nearest the path
-    afresh.
 
     Known limit: a ramp is not checked against the obstacles it crosses
     (a shift to clear one rock that ramps into the next); the vehicles'
@@ -283,8 +239,7 @@ def lateral_shift(
         if target is not None:
             need[i] = nearest_free_m(lo[i], hi[i], slack_m, target_m=target, committed=True)
         else:
-            was = 0.0 if previous is None else previous.at(float(sigma[i]))
-            need[i] = kept_side_m(lo[i], hi[i], slack_m, was)
+            need[i] = nearest_free_m(lo[i], hi[i], slack_m)
     if not np.any(need):
         return None
     sigma, need = _ramp_room(sigma, need, float(np.abs(need).max()) / max_slope, lead, step_m, along, reach, path)

@@ -36,8 +36,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from autonomy.control.path import Path
 from autonomy.control.types import LegReference
 from autonomy.lookup.obstacle_field import TravelTimeField
@@ -50,11 +48,7 @@ from autonomy.records import CircleObstacle, Estimate
 from bridge.acoustic.messages import ObstacleMessage
 from bridge.records import MissionMode, RangeFrame
 
-SHIFT_RATE_MPS = 1.0
-"""How fast the slots' shift round the obstacles may move across the path (m/s): 1.8 m/s over ground with the
-formation's 1.5 along, within a REMUS's 2.3."""
-
-__all__ = ["SHIFT_RATE_MPS", "Avoidance", "AvoidanceConfig"]
+__all__ = ["Avoidance", "AvoidanceConfig"]
 
 
 @dataclass(frozen=True)
@@ -99,7 +93,6 @@ class Avoidance:
         self._field_key: tuple[tuple[float, float, float], ...] = ()
         self._field_t = -math.inf
         self._shift: LateralShift | None = None
-        self._slid: tuple[float, LateralShift] | None = None  # (when, the shift the slots had then)
         self._shift_key: tuple[int, float, tuple[float, float] | None, int] | None = None
 
     # ------------------------------------------------------------ inputs
@@ -265,37 +258,8 @@ class Avoidance:
                 margin_m=self.config.vehicle_margin_m,
                 gate_ne_m=gate,
                 passed_gates_ne_m=self._passed,
-                previous=self._shift,
             )
         return self._shift
-
-    def slid_shift(self, path: Path, half_width_m: float, t_s: float) -> LateralShift | None:
-        """The shift the slots have at ``t_s``: :meth:`shift`'s, reached at no more than SHIFT_RATE_MPS across.
-
-        The map's shift changes by tens of metres at once: a B that aims at the gap it has found, the
-        pattern's width changing, a rock's far end coming into view.  Slots that jumped so had the
-        vehicles chase them at full speed across one another's tracks (a 45 m jump, then contact, on
-        gen-blocked_gap-159-short).  So each point of the profile slides toward the map's at a bounded
-        rate, as a pattern's offsets blend.
-        """
-        target = self.shift(path, half_width_m)
-        last = self._slid
-        if last is None and target is None:
-            return None
-        grids = [g.sigma_m for g in (target, None if last is None else last[1]) if g is not None]
-        grid = np.unique(np.concatenate(grids))
-        goal = np.zeros_like(grid) if target is None else np.interp(grid, target.sigma_m, target.shift_m, 0.0, 0.0)
-        if last is None:
-            now = np.zeros_like(grid)  # from the path itself: a first shift slides in as any other
-        else:
-            now = np.interp(grid, last[1].sigma_m, last[1].shift_m, 0.0, 0.0)
-            step = SHIFT_RATE_MPS * max(t_s - last[0], 0.0)
-            now = now + np.clip(goal - now, -step, step)
-        if target is None and not np.any(now):
-            self._slid = None
-            return None
-        self._slid = (t_s, LateralShift(grid, now))
-        return self._slid[1]
 
     def _passage_sides(self) -> set[int]:
         """Indices into :attr:`obstacles` of the sides of the thin passage being flown (C), if any."""

@@ -65,12 +65,12 @@ from autonomy.formation import (
 )
 from autonomy.formation.contacts import (
     CONTACT_HOLD_S,
+    HULL_EXTENT_MAX_M,
     ContactTrack,
     contact_predictions,
     continues_run,
     echo_point_ne_m,
     gate_ratio,
-    hull_extent_max_m,
     nearest_neighbour,
     on_mapped_obstacle,
     run_extent_m,
@@ -502,7 +502,7 @@ class VehicleLoop:
             self.avoid.ping(frame, est)
             return
         self._run.append((point, frame, est))
-        if run_extent_m(p for p, _, _ in self._run) > hull_extent_max_m(frame.range_m):
+        if run_extent_m(p for p, _, _ in self._run) > HULL_EXTENT_MAX_M:
             self._run_is_rock = True
             for _, f, e in self._run:
                 self.avoid.ping(f, e)
@@ -877,7 +877,7 @@ class VehicleLoop:
         travel ahead of it), and sized for the wider pattern the shift would take the whole formation
         round the outside instead.
         """
-        return self.avoid.slid_shift(self.path, self._extents[self.formation.pattern][1], t_s)
+        return self.avoid.shift(self.path, self._extents[self.formation.pattern][1])
 
     def _ready(self, t_s: float, est: Estimate) -> bool:
         """In LOITER: near its slot, and when assembling at the start also at speed."""
@@ -1005,13 +1005,8 @@ class VehicleLoop:
         return True
 
     def _slot(self, vehicle_id: int, t_s: float) -> SlotReference:
-        """A vehicle's slot now, shifted round the mapped obstacles.
-
-        In every mode: the fleet that loitered while one of it surfaced did so at its slots unshifted, 30 m
-        back across the rock the formation was going round, and flew there and back again when A resumed
-        (gen-blocked_gap-159-short).
-        """
-        shift = self._shift(t_s)
+        """A vehicle's slot now, shifted round the mapped obstacles in the modes that follow the path."""
+        shift = self._shift(t_s) if self.mode in _PATH_MODES else None
         return slot_reference(
             self.path, self.formation, vehicle_id, self.progress, t_s, shift=None if shift is None else shift.at
         )
@@ -1022,9 +1017,6 @@ class VehicleLoop:
 
     def _steer(self, t_s: float, est: Estimate) -> tuple[tuple[float, float], ControlDecision | None]:
         mode = self.mode
-        # The slots' shift slides on in every mode, so that a vehicle back on the path from a surfacing or a
-        # hold finds it where the map has it, not a minute behind and leaping there.
-        self._shift(t_s)
         # At the end of the path each vehicle surfaces when D reaches it, up to a TDMA cycle after the
         # coordinator's: one that stopped its propeller at once would be run into by the others, still
         # flying their slots in A.  So it keeps flying its slot on the way up and stops once surfaced.
