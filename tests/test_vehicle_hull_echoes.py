@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numpy as np
 import pytest
 
 from autonomy.vehicle import VehicleLoop
 from bridge.acoustic.messages import NavHealth, NavMessage
 from bridge.acoustic.modem import ReceivedMessage
 from bridge.records import RangeFrame
+from vehicle_model.hulls import hull_range_m
 
 
 @pytest.fixture
@@ -68,6 +70,22 @@ def test_a_rocks_face_beside_a_neighbour_is_mapped_whole(loop: VehicleLoop) -> N
     mapped = _mapped(loop)
     _sweep(loop, [(1.0, -2.0 + k) for k in range(5)])
     assert len(mapped) == 5 and not loop.hull_echoes
+
+
+def test_a_hull_broadside_at_40_m_is_a_hull_though_the_beam_spreads_its_echoes_wider_than_its_length(
+    loop: VehicleLoop,
+) -> None:
+    # the emulator's hull, 40 m ahead, beam on: the sweep's pings 4.5 deg apart (90 deg/s at 20 Hz) both
+    # meet it within the beam's 3 deg, and put their echoes on their axes 3.1 m apart
+    mapped = _mapped(loop)
+    est = loop.ekf.estimate()
+    ahead = (est.x_m + 40.0 * math.cos(est.psi_rad), est.y_m + 40.0 * math.sin(est.psi_rad))
+    hull = np.array([[*ahead, est.psi_rad + math.pi / 2.0]])
+    for rel in np.radians([-6.75, -2.25, 2.25, 6.75]):
+        r = hull_range_m(est.x_m, est.y_m, est.psi_rad + rel, hull, math.radians(1.5))
+        loop._on_frame(RangeFrame(0.0, float(rel), r if math.isfinite(r) else None, 60.0))
+    loop._on_frame(RangeFrame(0.0, 0.0, None, 60.0))
+    assert mapped == [] and loop.hull_echoes[1] == 2
 
 
 def test_the_wait_for_a_run_to_end_holds_a_narrow_one_only(loop: VehicleLoop) -> None:

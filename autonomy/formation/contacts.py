@@ -10,8 +10,14 @@ echo is a fix of a neighbour a fraction of a second old.
 Runs.  A hull is small: 1.6 m, where a rock or a wall's face is metres
 across.  Successive returns of a sweep that lie on one surface (each within
 ``ECHO_RUN_GAP_M`` of the one before, beyond the beam's own step across at
-that range) make a run.  A run wider than ``HULL_EXTENT_MAX_M`` is a rock's
-and goes to the map.  A narrow run is a hull's, unless it lies on an
+that range) make a run.  A run wider than a hull's (:func:`hull_extent_max_m`)
+is a rock's and goes to the map.  A hull is seen for as long as any of it
+is in the beam, and each echo is placed on the beam's axis, so its run is
+its own 1.6 m plus the beam's width at that range (3 deg: 1 m at 20 m, 3 m at
+60 m).  A fixed 2.5 m (a first try) took every hull seen beyond 17 m broadside
+for a rock: on shipped `twelve`, which has none, each vehicle's map held
+11 to 31 circles by the end, the formation flew round them, and with the
+slots shifted round them in every mode, vehicles met at 0.1 m.  A narrow run is a hull's, unless it lies on an
 obstacle already mapped (within ``CONTACT_ROCK_M`` of one of its circles: a
 vehicle keeps d_s from the rocks, so nothing that close to one is a hull),
 and it is never mapped: a passing hull would leave a trail of false rocks.
@@ -76,6 +82,7 @@ from bridge.records import RangeFrame
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "BEAM_WIDTH_RAD",
     "CONTACT_GATE_M",
     "CONTACT_GATE_MAX_M",
     "CONTACT_GATE_MPS",
@@ -92,6 +99,7 @@ __all__ = [
     "continues_run",
     "echo_point_ne_m",
     "gate_ratio",
+    "hull_extent_max_m",
     "nearest_neighbour",
     "on_mapped_obstacle",
     "run_extent_m",
@@ -112,7 +120,9 @@ CONTACT_ROCK_M = 1.0
 ECHO_RUN_GAP_M = 1.5
 """Two successive returns further apart than this, beyond the beam's step across, are two surfaces (m)."""
 HULL_EXTENT_MAX_M = 2.5
-"""A run of returns wider than this (m) is not a hull's (1.6 m long, and the beam 3 deg wide)."""
+"""A run of returns wider than this (m), beyond the beam's width at its range, is not a hull's (1.6 m long)."""
+BEAM_WIDTH_RAD = math.radians(3.0)
+"""The range finder's beam across (rad): a Tritech Micron's, 3 deg horizontally (vehicle_model.hulls)."""
 CONTACT_HOLD_S = 4.0
 """How long a contact is kept clear of after its last echo (s)."""
 
@@ -137,6 +147,11 @@ def run_extent_m(points_ne_m: Iterable[tuple[float, float]]) -> float:
     """The widest distance between two returns of a run (m); 0 for one."""
     p = np.asarray(list(points_ne_m), dtype=np.float64).reshape(-1, 2)
     return float(np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1)).max(initial=0.0))
+
+
+def hull_extent_max_m(range_m: float) -> float:
+    """The widest run of returns (m) a hull gives at ``range_m``: HULL_EXTENT_MAX_M plus the beam's width there."""
+    return HULL_EXTENT_MAX_M + range_m * BEAM_WIDTH_RAD
 
 
 def on_mapped_obstacle(point: tuple[float, float], obstacles: Iterable[CircleObstacle]) -> bool:

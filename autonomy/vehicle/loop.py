@@ -65,12 +65,12 @@ from autonomy.formation import (
 )
 from autonomy.formation.contacts import (
     CONTACT_HOLD_S,
-    HULL_EXTENT_MAX_M,
     ContactTrack,
     contact_predictions,
     continues_run,
     echo_point_ne_m,
     gate_ratio,
+    hull_extent_max_m,
     nearest_neighbour,
     on_mapped_obstacle,
     run_extent_m,
@@ -502,7 +502,7 @@ class VehicleLoop:
             self.avoid.ping(frame, est)
             return
         self._run.append((point, frame, est))
-        if run_extent_m(p for p, _, _ in self._run) > HULL_EXTENT_MAX_M:
+        if run_extent_m(p for p, _, _ in self._run) > hull_extent_max_m(frame.range_m):
             self._run_is_rock = True
             for _, f, e in self._run:
                 self.avoid.ping(f, e)
