@@ -72,20 +72,32 @@ def test_a_rocks_face_beside_a_neighbour_is_mapped_whole(loop: VehicleLoop) -> N
     assert len(mapped) == 5 and not loop.hull_echoes
 
 
-def test_a_hull_broadside_at_40_m_is_a_hull_though_the_beam_spreads_its_echoes_wider_than_its_length(
-    loop: VehicleLoop,
-) -> None:
-    # the emulator's hull, 40 m ahead, beam on: the sweep's pings 4.5 deg apart (90 deg/s at 20 Hz) both
-    # meet it within the beam's 3 deg, and put their echoes on their axes 3.1 m apart
+def _broadside_hull_at_40_m(loop: VehicleLoop, heard_there: bool) -> list[RangeFrame]:
+    """The emulator's hull 40 m ahead, beam on, swept by pings 4.5 deg apart (90 deg/s at 20 Hz): both that meet
+    it within the beam's 3 deg put their echoes on their axes 3.1 m apart.  What was mapped."""
     mapped = _mapped(loop)
     est = loop.ekf.estimate()
     ahead = (est.x_m + 40.0 * math.cos(est.psi_rad), est.y_m + 40.0 * math.sin(est.psi_rad))
+    if heard_there:
+        nav = NavMessage(0.0, *ahead, 0.0, 0.0, 0.0, 0, NavHealth.OK)
+        loop.modem.poll = lambda t_s: [ReceivedMessage(1, 0.0, 0, nav)]  # type: ignore[method-assign]
+        loop._take_acoustic(0.0)
     hull = np.array([[*ahead, est.psi_rad + math.pi / 2.0]])
     for rel in np.radians([-6.75, -2.25, 2.25, 6.75]):
         r = hull_range_m(est.x_m, est.y_m, est.psi_rad + rel, hull, math.radians(1.5))
         loop._on_frame(RangeFrame(0.0, float(rel), r if math.isfinite(r) else None, 60.0))
     loop._on_frame(RangeFrame(0.0, 0.0, None, 60.0))
-    assert mapped == [] and loop.hull_echoes[1] == 2
+    return mapped
+
+
+def test_a_hull_broadside_at_40_m_where_a_neighbour_is_heard_is_its_hull_though_the_beam_spreads_its_echoes(
+    loop: VehicleLoop,
+) -> None:
+    assert _broadside_hull_at_40_m(loop, heard_there=True) == [] and loop.hull_echoes[1] == 2
+
+
+def test_as_wide_a_run_at_40_m_where_no_neighbour_is_heard_is_a_rocks_edge(loop: VehicleLoop) -> None:
+    assert len(_broadside_hull_at_40_m(loop, heard_there=False)) == 2 and not loop.hull_echoes
 
 
 def test_the_wait_for_a_run_to_end_holds_a_narrow_one_only(loop: VehicleLoop) -> None:

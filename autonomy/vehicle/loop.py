@@ -65,6 +65,7 @@ from autonomy.formation import (
 )
 from autonomy.formation.contacts import (
     CONTACT_HOLD_S,
+    HULL_EXTENT_MAX_M,
     ContactTrack,
     contact_predictions,
     continues_run,
@@ -502,11 +503,28 @@ class VehicleLoop:
             self.avoid.ping(frame, est)
             return
         self._run.append((point, frame, est))
-        if run_extent_m(p for p, _, _ in self._run) > hull_extent_max_m(frame.range_m):
+        if run_extent_m(p for p, _, _ in self._run) > self._hull_extent_max_m(point, frame):
             self._run_is_rock = True
             for _, f, e in self._run:
                 self.avoid.ping(f, e)
             self._run.clear()
+
+    def _hull_extent_max_m(self, point: tuple[float, float], frame: RangeFrame) -> float:
+        """How wide a run through ``point`` may be and still be a hull's (m): with the beam's width at its range
+        only within a heard neighbour's gate.
+
+        A hull echoes anywhere in the beam, so one seen broadside beyond 17 m gives a run wider than
+        HULL_EXTENT_MAX_M: shipped `twelve`, which has no rocks, mapped 11 to 31 circles per vehicle.  But
+        a rock's edge at range is as narrow, and taking every such run for a hull mapped paper-fig6's
+        passage sides late and small: the passage was judged wide on two of seeds 1-10.
+        """
+        assert frame.range_m is not None
+        current = self.ekf.estimate().current_ne_mps
+        live = [c.as_report(current) for c in self._contacts.values() if frame.t_s - c.t_s <= CONTACT_HOLD_S]
+        nearest = nearest_neighbour(point, frame.t_s, [*self._neighbour_reports.values(), *live], current)
+        if nearest is None or nearest[1] > 1.0:
+            return HULL_EXTENT_MAX_M
+        return hull_extent_max_m(frame.range_m)
 
     def _close_run(self) -> None:
         for point, frame, est in self._run:
