@@ -48,11 +48,12 @@ lint: $(BIN)/.installed
 	$(BIN)/mypy
 
 # Two workers for the two cores of CI (pytest-xdist); the wall-clock tests share one (tests/conftest.py).
+# The 20 slowest tests are listed at the end: the suite must stay under 10 minutes on 2 cores.
 # The tables are built first, once: a daemon started by a test on a fresh clone would otherwise build
 # them itself (a minute) while the test waits for it to be ready.
 test: lint $(BIN)/.mavproxy
 	$(BIN)/rasauv tables verify tables/remus100 || $(BIN)/rasauv tables build
-	$(BIN)/pytest -q -n 2 --dist loadgroup
+	$(BIN)/pytest -q -n 2 --dist loadgroup --durations=20
 
 bench: $(BIN)/.installed
 	$(BIN)/rasauv bench model
