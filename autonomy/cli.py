@@ -849,7 +849,14 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         bar.update(round(t_s) - bar.n)
 
     result = run_scenario(
-        scenario, load_vehicle_params(), tables, out, seed=args.seed, speedup=args.speedup, progress=progress
+        scenario,
+        load_vehicle_params(),
+        tables,
+        out,
+        seed=args.seed,
+        speedup=args.speedup,
+        progress=progress,
+        plot=not args.no_plot,
     )
     bar.close()
     s = result.summary
@@ -903,6 +910,7 @@ def _add_sim_parser(sub: _Subparsers) -> None:
         "--speedup", type=_positive("the speed-up must be > 0"), help="pace against the wall clock (default: flat out)"
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument("--no-plot", action="store_true", help="no tracks.png (the summary and the logs only)")
     sim.set_defaults(func=_cmd_sim)
 
 

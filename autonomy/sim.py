@@ -558,8 +558,13 @@ def run_scenario(
     seed: int | None = None,
     speedup: float | None = None,
     progress: Callable[[float, float], None] | None = None,
+    plot: bool = True,
 ) -> SimResult:
-    """Fly ``scenario``; write summary.json, one MCAP per vehicle (and per restart) and tracks.png into ``out_dir``."""
+    """Fly ``scenario``; write summary.json, one MCAP per vehicle (and per restart) and tracks.png into ``out_dir``.
+
+    ``plot``: False leaves tracks.png out (a campaign of runs nobody looks at: reading every log back to
+    draw it is 5 % of a run, shipped twelve's 7 s of 140).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     seed = scenario.seed if seed is None else seed
     plan = FaultPlan(scenario, seed)
@@ -612,8 +617,10 @@ def run_scenario(
     )
     summary["wires"] = {str(v.vid): _wire_counters(v) for v in vehicles}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if not plot:
+        return SimResult(summary, out_dir)
     try:
-        from autonomy.flightlog.plot import plot
+        from autonomy.flightlog.plot import plot as draw_tracks
 
         waypoints = [(float(w[0]), float(w[1])) for w in scenario.path.waypoints]
         truth = [
@@ -621,7 +628,7 @@ def run_scenario(
             for o in scenario.obstacles
             if isinstance(o, CircleObstacleSection)
         ]
-        plot([p for v in vehicles for p in v.log_paths], out_dir / "tracks.png", waypoints, truth)
+        draw_tracks([p for v in vehicles for p in v.log_paths], out_dir / "tracks.png", waypoints, truth)
     except Exception as exc:  # the picture is a convenience: a plotting failure must not lose the summary
         (out_dir / "tracks.error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
     return SimResult(summary, out_dir)

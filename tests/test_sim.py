@@ -55,6 +55,16 @@ def test_the_summary_has_the_schema_fields(run: Path) -> None:
     assert summary["min_separation_m"] > 3.0
 
 
+def test_no_plot_leaves_the_picture_out_and_the_summary_and_logs_in(tmp_path: Path) -> None:
+    text = _short_survey(tmp_path).read_text().replace("duration_s = 400.0", "duration_s = 5.0")
+    scenario = tmp_path / "five-seconds.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 0
+    assert (out / "summary.json").exists() and (out / "vehicle-1.mcap").exists()
+    assert not (out / "tracks.png").exists()
+
+
 @pytest.mark.slow
 def test_each_vehicle_leaves_an_mcap_log_and_the_run_a_picture(run: Path) -> None:
     for vid in (1, 2, 3):

@@ -34,7 +34,7 @@ def _fly(tmp_path: Path, name: str, replacements: tuple[tuple[str, str], ...] = 
     scenario = tmp_path / f"{name}.toml"
     scenario.write_text(text)
     out = tmp_path / "out"
-    assert main(["sim", str(scenario), "--out", str(out), "--quiet"]) == 0
+    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 0
     summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
     return summary
 

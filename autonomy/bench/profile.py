@@ -110,7 +110,7 @@ def run_profile(scenario_file: Path | None = None, duration_s: float = 300.0) ->
     with tempfile.TemporaryDirectory() as tmp:
         wall0 = time.perf_counter()
         profiler.enable()
-        result = run_scenario(scenario, params, tables, Path(tmp))
+        result = run_scenario(scenario, params, tables, Path(tmp), plot=False)
         profiler.disable()
         wall = time.perf_counter() - wall0
     stats = pstats.Stats(profiler)

@@ -6,7 +6,8 @@ Scenario ``i`` is ``rasauv scenario generate --seed S+i --kind KIND`` (kind
 ``jobs`` worker processes that each open the vehicle file and the tables
 once.  Each run writes into its own directory: a temporary one, removed
 afterwards, unless ``keep_dir`` is given (then ``keep_dir/<name>/`` keeps
-``scenario.toml`` and the run's summary, logs and picture).
+``scenario.toml`` and the run's summary, logs and picture; only then is the
+picture drawn).
 
 A run passes when (:func:`failures` says why not):
 
@@ -280,7 +281,8 @@ def fly(spec: RunSpec, keep_dir: Path | None = None) -> RunRecord:
         path = out / "scenario.toml"
         path.write_text(scenario_toml(g), encoding="utf-8")
         try:
-            result = run_scenario(load_scenario(path), params, tables, out / "run")
+            # The picture only where the runs are kept to be looked at.
+            result = run_scenario(load_scenario(path), params, tables, out / "run", plot=keep_dir is not None)
         except Exception as exc:  # a bug in the stack is a figure of the bench, reported with the seed that shows it
             return _errored(spec, g, exc)
     return record_from_summary(spec, g, result.summary)
