@@ -11,13 +11,18 @@ from autonomy.formation.contacts import (
     CONTACT_GATE_M,
     CONTACT_GATE_MAX_M,
     CONTACT_HOLD_S,
+    CONTACT_UNSEEN_HOLD_S,
     ECHO_RUN_GAP_M,
     HULL_RADIUS_M,
+    ContactTrack,
     contact_predictions,
     continues_run,
     echo_point_ne_m,
     gate_ratio,
+    in_sweep,
+    live_tracks,
     nearest_neighbour,
+    nearest_track,
     on_mapped_obstacle,
     run_extent_m,
     start_track,
@@ -100,9 +105,45 @@ def test_a_track_is_kept_clear_of_run_on_at_its_velocity_for_separation_only() -
     assert p.desired_offset_ne_m is None and p.reported_t_s == 10.0
 
 
-def test_a_track_not_fixed_again_is_dropped_after_its_hold() -> None:
+def test_an_echo_goes_to_the_track_whose_gate_holds_it_or_to_none() -> None:
+    near = start_track(_report(2, 0.0, 0.0, 0.0), (0.0, 0.0), 10.0, (0.0, 0.0))
+    far = start_track(_report(2, 0.0, 0.0, 0.0), (0.0, 30.0), 10.0, (0.0, 0.0))
+    tracks = {1: near, 2: far}
+    assert nearest_track((0.5, 0.0), 10.2, tracks) == 1
+    assert nearest_track((0.0, 29.0), 10.2, tracks) == 2
+    assert nearest_track((0.0, 15.0), 10.2, tracks) is None
+
+
+def test_a_track_not_fixed_again_is_never_predicted_past_the_longest_hold() -> None:
     c = update_track(start_track(_report(2, 0.0, 0.0, 0.0), (0.0, 0.0), 0.0, (0.0, 0.0)), (0.0, 1.5), 1.0)
-    assert contact_predictions({2: c}, 1.0 + CONTACT_HOLD_S + 0.1, np.array([0.0])) == ()
+    assert contact_predictions({2: c}, 1.0 + CONTACT_UNSEEN_HOLD_S + 0.1, np.array([0.0])) == ()
+
+
+def _still_track(n: float, e: float) -> ContactTrack:
+    return start_track(_report(2, 0.0, 0.0, 0.0, speed=0.0), (n, e), 0.0, (0.0, 0.0))
+
+
+def _looking_north(t_s: float) -> Estimate:
+    return Estimate(t_s, 0.0, 0.0, 0.0, 1.5, 0.0, 0.0)
+
+
+def test_a_track_the_sweep_can_see_is_dropped_after_the_short_hold() -> None:
+    ahead = {1: _still_track(10.0, 0.0)}
+    assert live_tracks(ahead, _looking_north(CONTACT_HOLD_S - 0.1), math.radians(60.0), 60.0) == ahead
+    assert live_tracks(ahead, _looking_north(CONTACT_HOLD_S + 0.1), math.radians(60.0), 60.0) == {}
+
+
+def test_a_track_abeam_where_the_sweep_cannot_see_is_held_longer() -> None:
+    abeam = {1: _still_track(0.0, 10.0)}
+    assert live_tracks(abeam, _looking_north(CONTACT_UNSEEN_HOLD_S - 0.1), math.radians(60.0), 60.0) == abeam
+    assert live_tracks(abeam, _looking_north(CONTACT_UNSEEN_HOLD_S + 0.1), math.radians(60.0), 60.0) == {}
+
+
+def test_the_sweep_reaches_ahead_within_its_arc_and_range_only() -> None:
+    est = _looking_north(0.0)
+    assert in_sweep((10.0, 5.0), est, math.radians(60.0), 60.0)
+    assert not in_sweep((-10.0, 0.0), est, math.radians(60.0), 60.0)
+    assert not in_sweep((70.0, 0.0), est, math.radians(60.0), 60.0)
 
 
 def test_a_track_gates_as_a_report_through_the_water() -> None:

@@ -44,7 +44,23 @@ def _sweep(loop: VehicleLoop, points: list[tuple[float, float]]) -> None:
 def test_a_return_at_a_heard_neighbour_is_its_contact_and_is_not_mapped(loop: VehicleLoop) -> None:
     mapped = _mapped(loop)
     _sweep(loop, [(1.0, 0.0)])
-    assert mapped == [] and loop.hull_echoes[1] == 1 and 1 in loop._contacts
+    assert mapped == [] and loop.hull_echoes[1] == 1
+    assert [c.vehicle_id for c in loop._contacts.values()] == [1]
+
+
+def test_an_echo_of_another_hull_starts_its_own_track_and_leaves_the_near_one_alone(loop: VehicleLoop) -> None:
+    """One track per neighbour let a far echo restart the track of the hull right ahead (gen-rock_field-105)."""
+    _sweep(loop, [(1.0, 0.0)])
+    (near,) = loop._contacts.values()
+    _sweep(loop, [(0.0, 40.0)])
+    assert len(loop._contacts) == 2 and near in loop._contacts.values()
+
+
+def test_a_second_echo_within_a_tracks_gate_updates_that_track(loop: VehicleLoop) -> None:
+    _sweep(loop, [(1.0, 0.0)])
+    _sweep(loop, [(1.5, 0.0)])
+    (track,) = loop._contacts.values()
+    assert track.fixes == 2
 
 
 def test_a_narrow_return_far_from_every_neighbours_gate_is_still_a_hull_and_not_mapped(loop: VehicleLoop) -> None:

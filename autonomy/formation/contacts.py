@@ -35,14 +35,23 @@ launch) a narrow return is dropped, and counted: the hulls of a pack of
 twelve mapped then were rocks to fly round for good, and the fleet never
 formed.
 
-An echo is a fix of j's hull axis (the return moved one hull radius on along
-the beam), and the fixes of one neighbour make a track: a constant-velocity Kalman filter over ground (filterpy's
-``predict`` and ``update``; state north, east and their rates), started at
-the first fix with the velocity of j's last NAV (through the water, plus the
-current) held loosely (``TRACK_SPEED_STD_MPS``), since that NAV is seconds
-old and a neighbour that slowed or turned since is the one to watch.  A fix
-within the gate of j's live track updates it; one beyond starts a new track
-there.  Each fix is one measurement (``TRACK_FIX_STD_M``: the echo comes
+An echo is a fix of a hull's axis (the return moved one hull radius on along
+the beam), and the fixes of one hull make a track: a constant-velocity Kalman filter over ground (filterpy's
+``predict`` and ``update``; state north, east and their rates).  An echo
+within a live track's gate (:func:`nearest_track`) updates it; one beyond
+every track's starts a new one there, with the velocity of the nearest
+neighbour's last NAV (through the water, plus the current) held loosely
+(``TRACK_SPEED_STD_MPS``), since that NAV is seconds old and a neighbour
+that slowed or turned since is the one to watch.  A track is a hull's, not
+a neighbour's: one track per neighbour (a first try) let an echo of another
+hull, or a far one, restart the track of the neighbour right ahead
+somewhere else, and its hull was then kept clear of only by its stale NAV
+(gen-rock_field-105-short: vehicle 3 ran into vehicle 2 that it had seen
+dead ahead at 1 to 3 m for 15 s, its track of "2" flipping between there and
+an echo 40 m off).  Restarting a neighbour's track from an echo within its
+gate, and giving only echoes beyond every gate tracks of their own (a second
+try), had 19 contacts in 80 short missions (seeds 101-180) where a track per
+hull has 15 (issue 20, session 10).  Each fix is one measurement (``TRACK_FIX_STD_M``: the echo comes
 from anywhere along a 1.6 m hull).  Dead-reckoning the NAV's velocity alone from a fix (a
 first try) let a vehicle follow one it saw ahead into contact: the one ahead
 had slowed, and its NAV, 22 s old, still said 1.5 m/s.
@@ -52,7 +61,9 @@ prediction beside D_j and G_j, whose tube is that of a report as old as the
 last fix) for ``CONTACT_HOLD_S`` after its last fix: long enough to bridge the
 sweep's return to the hull (1.3-2.7 s), short enough that an unseen
 manoeuvre does not carry it far.  A track not fixed for that long is
-dropped, and the next echo starts a new one.  Contacts never feed the
+dropped, and the next echo starts a new one; but one the sweep cannot see
+now (run on to abeam, astern or out of range: :func:`live_tracks`) is held
+``CONTACT_UNSEEN_HOLD_S``, since not being fixed is then no news.  Contacts never feed the
 formation: an echo says where a hull is, not which slot it flies to, and a
 misgated one costs a few seconds of room round a rock, not a neighbour lost
 from the cohesion.
@@ -81,6 +92,7 @@ __all__ = [
     "CONTACT_GATE_MPS",
     "CONTACT_HOLD_S",
     "CONTACT_ROCK_M",
+    "CONTACT_UNSEEN_HOLD_S",
     "ECHO_RUN_GAP_M",
     "HULL_EXTENT_MAX_M",
     "HULL_RADIUS_M",
@@ -92,7 +104,10 @@ __all__ = [
     "continues_run",
     "echo_point_ne_m",
     "gate_ratio",
+    "in_sweep",
+    "live_tracks",
     "nearest_neighbour",
+    "nearest_track",
     "on_mapped_obstacle",
     "run_extent_m",
     "start_track",
@@ -114,7 +129,9 @@ ECHO_RUN_GAP_M = 1.5
 HULL_EXTENT_MAX_M = 2.5
 """A run of returns wider than this (m) is not a hull's (1.6 m long, and the beam 3 deg wide)."""
 CONTACT_HOLD_S = 4.0
-"""How long a contact is kept clear of after its last echo (s)."""
+"""How long a contact is kept clear of after its last echo (s), while the sweep can see where it runs to."""
+CONTACT_UNSEEN_HOLD_S = 12.0
+"""How long a contact the sweep cannot see (abeam, astern, out of range) is kept clear of after its last echo (s)."""
 
 
 def echo_point_ne_m(est: Estimate, frame: RangeFrame) -> tuple[float, float]:
@@ -160,6 +177,21 @@ def gate_ratio(
     return math.hypot(point_ne_m[0] - at[0], point_ne_m[1] - at[1]) / gate
 
 
+def nearest_track(
+    point_ne_m: tuple[float, float],
+    t_s: float,
+    tracks: Mapping[int, ContactTrack],
+    current_ne_mps: tuple[float, float] = (0.0, 0.0),
+) -> int | None:
+    """The key of the track whose gate holds the echo, the nearest in units of its gate; None: no gate holds it."""
+    best: tuple[int, float] | None = None
+    for key, track in tracks.items():
+        ratio = gate_ratio(point_ne_m, t_s, track.as_report(current_ne_mps), current_ne_mps)
+        if ratio <= 1.0 and (best is None or ratio < best[1]):
+            best = (key, ratio)
+    return None if best is None else best[0]
+
+
 def nearest_neighbour(
     point_ne_m: tuple[float, float],
     t_s: float,
@@ -181,7 +213,10 @@ def nearest_neighbour(
 
 @dataclass(frozen=True)
 class ContactTrack:
-    """One neighbour's hull as its echoes show it: x (4,) north, east (m), their rates (m/s) at ``t_s``; P (4, 4)."""
+    """One hull as its echoes show it: x (4,) north, east (m), their rates (m/s) at ``t_s``; P (4, 4).
+
+    ``vehicle_id``: the neighbour it was nearest when it started (a guess: an echo does not say whose).
+    """
 
     vehicle_id: int
     t_s: float
@@ -244,19 +279,50 @@ def update_track(track: ContactTrack, point_ne_m: tuple[float, float], t_s: floa
     return ContactTrack(track.vehicle_id, t_s, np.asarray(x, dtype=np.float64).ravel(), np.asarray(P), track.fixes + 1)
 
 
+def in_sweep(point_ne_m: tuple[float, float], est: Estimate, sweep_max_rad: float, range_m: float) -> bool:
+    """Whether the range finder's beam, sweeping +-``sweep_max_rad`` about the bow to ``range_m``, reaches the point."""
+    dn, de = point_ne_m[0] - est.x_m, point_ne_m[1] - est.y_m
+    bearing = math.atan2(de, dn) - est.psi_rad
+    off_bow = abs(math.atan2(math.sin(bearing), math.cos(bearing)))
+    return off_bow <= sweep_max_rad and math.hypot(dn, de) <= range_m
+
+
+def live_tracks(
+    tracks: Mapping[int, ContactTrack], est: Estimate, sweep_max_rad: float, range_m: float
+) -> dict[int, ContactTrack]:
+    """The tracks still kept clear of at ``est.t_s``: fixed within ``CONTACT_HOLD_S``, or within
+    ``CONTACT_UNSEEN_HOLD_S`` when the sweep cannot see where the track runs to now.
+
+    A hull the sweep cannot see is not fixed again, and that says nothing of where it went: dropped after
+    the 4 s that bridge the sweep's return, a neighbour last seen ahead that drew abeam was kept clear of
+    by its stale NAV alone, and ran into (shipped twelve; gen-blocked_gap-159-short).
+    """
+    out = {}
+    for key, c in tracks.items():
+        age = est.t_s - c.t_s
+        if age <= CONTACT_HOLD_S:
+            out[key] = c
+        elif age <= CONTACT_UNSEEN_HOLD_S:
+            now = (c.x[0] + c.x[2] * age, c.x[1] + c.x[3] * age)
+            if not in_sweep(now, est, sweep_max_rad, range_m):
+                out[key] = c
+    return out
+
+
 def contact_predictions(
     tracks: Mapping[int, ContactTrack], t0_s: float, sample_times_s: ArrayLike
 ) -> tuple[NeighbourPrediction, ...]:
-    """A separation-only prediction per track fixed within ``CONTACT_HOLD_S`` of ``t0_s``, by id.
+    """A separation-only prediction per track fixed within ``CONTACT_UNSEEN_HOLD_S`` of ``t0_s``, in key order
+    (the caller keeps only the :func:`live_tracks`).
 
     Each is the track's position run on at its velocity, from its last fix.
     """
     tau = np.atleast_1d(np.asarray(sample_times_s, dtype=np.float64))
     out = []
-    for vid, c in sorted(tracks.items()):
-        if t0_s - c.t_s > CONTACT_HOLD_S:
+    for _, c in sorted(tracks.items()):
+        if t0_s - c.t_s > CONTACT_UNSEEN_HOLD_S:
             continue
         dt = t0_s + tau - c.t_s
         positions = np.column_stack([c.x[0] + c.x[2] * dt, c.x[1] + c.x[3] * dt])
-        out.append(NeighbourPrediction(vid, t0_s, positions, None, reported_t_s=c.t_s))
+        out.append(NeighbourPrediction(c.vehicle_id, t0_s, positions, None, reported_t_s=c.t_s))
     return tuple(out)

@@ -81,6 +81,21 @@ This matches the acoustic OBSTACLE message's "how much of the obstacle the
 sender's sweeps have seen".  A heuristic (sightings are not independent),
 monotone in sightings and bounded by 1.
 
+Free space (clearing.py): every ping, whatever it returned, is also a look
+along its beam (:meth:`ObstacleMap.add_look`).  An obstacle that
+``clear_looks`` beams have looked straight through since its last own
+sighting, and none saw again, is not there: it goes from the map, and a
+neighbour's report of it (same sender, same id, about the same place) is not
+taken again (:attr:`ObstacleMap.refuted_reports` counts those).  The
+points tested are its own hull points and each neighbour's centre.  Only
+while the range finder is seen to work (a return that differs from the ping
+before it, within ``clear_alive_s``): a dead or stuck sensor reads as
+endless water, and must never wipe the rocks the map holds.  What this
+removes is a hull the sweep took for a rock (a broadside hull's run is
+smeared wider than a hull by the beam), which otherwise stays a rock on the
+map for the whole mission: shipped ``twelve`` held 11 to 31 of them per
+vehicle, in open water.
+
 Change signalling: :attr:`ObstacleMap.version` increases when an obstacle is
 created, merged into another, or its keep-clear circle moves or grows by more
 than ``change_threshold_m``; each tick returns a :class:`MapUpdate` naming
@@ -96,6 +111,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
+from autonomy.obstacles.clearing import looked_through
 from autonomy.obstacles.cluster import cluster_points
 from autonomy.obstacles.fit import fit_circle
 from autonomy.obstacles.points import PingBuffer, WorldPoints
@@ -186,6 +202,17 @@ class ObstacleMapConfig:
         shadow_parts: how many circles of a part's size each part of a face
             seen from one side gets stacked behind it, where its body lies
             (:func:`shadow_circles`, :func:`body_direction`); 0: none.
+        clear_lateral_m, clear_beyond_m: a beam looked through a mapped point
+            when its axis passed within the first of it and it ran on past it
+            by more than the second (clearing.py).  0.5 m: a rock's surface
+            point that far from an axis is still met by it unless the axis
+            grazes the rock's very edge; 2 m: past the range noise and the
+            drift of this vehicle's own navigation between two looks.
+        clear_looks: beams looking through an obstacle, with no own sighting
+            of it between, before it goes (a broadside hull's phantom is
+            looked through 2 to 4 times a sweep).
+        clear_alive_s: looks count only this long after the range finder's
+            last live return (see the module docstring).
     """
 
     safety_m: float
@@ -205,6 +232,10 @@ class ObstacleMapConfig:
     fit_max_rms_m: float = 1.0
     part_max_radius_m: float = 4.0
     shadow_parts: int = 2
+    clear_lateral_m: float = 0.5
+    clear_beyond_m: float = 2.0
+    clear_looks: int = 6
+    clear_alive_s: float = 5.0
 
     def __post_init__(self) -> None:
         _positive("safety_m", self.safety_m, allow_zero=True)
@@ -220,6 +251,11 @@ class ObstacleMapConfig:
         _positive("fit_max_radius_m", self.fit_max_radius_m)
         _positive("fit_max_rms_m", self.fit_max_rms_m)
         _positive("part_max_radius_m", self.part_max_radius_m)
+        _positive("clear_lateral_m", self.clear_lateral_m)
+        _positive("clear_beyond_m", self.clear_beyond_m, allow_zero=True)
+        _positive("clear_alive_s", self.clear_alive_s, allow_zero=True)
+        if self.clear_looks < 1:
+            raise InputError(f"ObstacleMapConfig.clear_looks: expected >= 1, got {self.clear_looks}")
         if self.shadow_parts < 0:
             raise InputError(f"ObstacleMapConfig.shadow_parts: expected >= 0, got {self.shadow_parts}")
         if self.min_cluster_points < 1:
@@ -615,6 +651,8 @@ class _Track:
     part_shared: dict[int, EnclosingCircle] = field(default_factory=dict)
     versioned: tuple[EnclosingCircle, ...] | None = None
     shared: EnclosingCircle | None = None
+    looked_through: int = 0
+    """Beams that looked through it since its last own sighting (clearing.py)."""
 
 
 class ObstacleMap:
@@ -636,6 +674,16 @@ class ObstacleMap:
         # What obstacles() and records() hand out, built once per change (the loop asks several times a tick).
         self._records: tuple[MappedObstacle, ...] | None = None
         self._obstacles: tuple[CircleObstacle, ...] | None = None
+        # Free space: each ping's beam (origin north, east, direction north, east, free range), the last
+        # ping's range and when the sensor last returned something that changed.
+        self._looks: list[tuple[float, float, float, float, float]] = []
+        self._last_range_m: float | None = None
+        self._alive_t_s = -math.inf
+        self._refuted: dict[tuple[int, int], tuple[float, float]] = {}
+        self.cleared = 0
+        """Obstacles removed because the range finder looked through them."""
+        self.refuted_reports = 0
+        """Neighbours' reports not taken again: of an obstacle this map looked through."""
 
     @property
     def version(self) -> int:
@@ -656,6 +704,20 @@ class ObstacleMap:
         """Buffer one range-finder ping with the estimate current when it arrived (cheap: no numpy)."""
         self._buffer.add(frame, estimate)
 
+    def add_look(self, frame: RangeFrame, estimate: Estimate) -> None:
+        """One ping as a look along its beam: water up to its return (the maximum range for none).
+
+        Every ping, rock, hull or nothing (cheap: no numpy).
+        """
+        if frame.range_m is not None and frame.range_m != self._last_range_m:
+            self._alive_t_s = frame.t_s
+        self._last_range_m = frame.range_m
+        free = frame.max_range_m if frame.range_m is None else frame.range_m
+        if not (math.isfinite(free) and frame.t_s - self._alive_t_s <= self.config.clear_alive_s):
+            return
+        b = estimate.psi_rad + frame.bearing_rel_rad
+        self._looks.append((estimate.x_m, estimate.y_m, math.cos(b), math.sin(b), free))
+
     def add_points(self, points: WorldPoints) -> None:
         """Feed already-converted world points (tests, or a batch from a log) into the next tick."""
         self._pool = _concat(self._pool, points)
@@ -667,14 +729,16 @@ class ObstacleMap:
         pool = _select(self._pool, fresh)
         if len(pool) == 0:
             self._pool = pool
-            return MapUpdate(self._version)
+            removed: list[int] = []
+            self._clear(set(), removed)
+            return self._finish([], [], removed) if removed else MapUpdate(self._version)
         labels = cluster_points(pool.points_ne_m, self.config.link_distance_m)
         order = np.argsort(labels, kind="stable")
         bounds = np.flatnonzero(np.diff(labels[order])) + 1
         consumed = np.zeros(len(pool), dtype=np.bool_)
         created: list[int] = []
         refined: list[int] = []
-        removed: list[int] = []
+        removed = []
         for idx in np.split(order, bounds):
             cluster = _select(pool, idx)
             linked = self._tracks_linked_to(cluster.points_ne_m)
@@ -696,6 +760,7 @@ class ObstacleMap:
                 continue
             consumed[idx] = True
         self._pool = _select(pool, ~consumed)
+        self._clear(set(created + refined), removed)
         return self._finish(created, refined, removed)
 
     def add_sighting(self, sighting: ObstacleSighting) -> MapUpdate:
@@ -712,6 +777,12 @@ class ObstacleMap:
         else, so that the obstacle keeps its id.
         """
         key = (sighting.sender_id, sighting.obstacle_id)
+        where = self._refuted.get(key)
+        if where is not None:
+            if math.dist(where, sighting.center_ne_m) <= max(sighting.radius_m, self.config.clear_beyond_m):
+                self.refuted_reports += 1
+                return MapUpdate(self._version)
+            del self._refuted[key]  # it moved: a new estimate, weighed as any
         old = self._tracks.get(self._filed.get(key, -1))
         track = self._track_matching(sighting.center_ne_m, sighting.radius_m)
         created: list[int] = []
@@ -837,6 +908,38 @@ class ObstacleMap:
         return tuple(out)
 
     # --------------------------------------------------------------- internals
+
+    def _clear(self, sighted: set[int], removed: list[int]) -> None:
+        """Count this tick's looks through each obstacle not sighted again; remove those looked through enough."""
+        looks, self._looks = self._looks, []
+        for oid in sighted:
+            if oid in self._tracks:
+                self._tracks[oid].looked_through = 0
+        if not looks or not self._tracks:
+            return
+        beams = np.array(looks, dtype=np.float64)
+        c = self.config
+        for oid, track in list(self._tracks.items()):
+            if oid in sighted:
+                continue
+            heard = [r.center_ne_m for r in track.heard.values()]
+            points = np.concatenate([track.own_points, np.array(heard, dtype=np.float64).reshape(-1, 2)])
+            through = looked_through(
+                beams[:, 0:2],
+                beams[:, 2:4],
+                beams[:, 4],
+                points,
+                lateral_m=c.clear_lateral_m,
+                beyond_m=c.clear_beyond_m,
+            )
+            track.looked_through += int(through.any(axis=1).sum())
+            if track.looked_through >= c.clear_looks:
+                for key, report in track.heard.items():
+                    self._refuted[key] = report.center_ne_m
+                    self._filed.pop(key, None)
+                del self._tracks[oid]
+                removed.append(oid)
+                self.cleared += 1
 
     def _new_track(self, t_s: float) -> _Track:
         track = _Track(self._next_id, t_s, t_s)

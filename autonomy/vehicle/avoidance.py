@@ -2,7 +2,9 @@
 
 DESIGN 5.7 in the loop's terms:
 
-- every range ping goes into the map with the estimate of its time;
+- every range ping goes into the map with the estimate of its time, as a
+  look along its beam (free space: what the map holds and the beam looked
+  straight through goes), and a rock's return also as a point;
   neighbours' OBSTACLE messages are merged in as sightings, and this
   vehicle shares its own: each obstacle when first characterised, again at
   once when its circle moved or changed radius by more than
@@ -99,6 +101,9 @@ class Avoidance:
 
     def ping(self, frame: RangeFrame, estimate: Estimate) -> None:
         self.map.add_ping(frame, estimate)
+
+    def look(self, frame: RangeFrame, estimate: Estimate) -> None:
+        self.map.add_look(frame, estimate)
 
     def heard(self, message: ObstacleMessage, source_id: int, t_s: float) -> None:
         self.map.add_sighting(

@@ -64,14 +64,14 @@ from autonomy.formation import (
     step_progress,
 )
 from autonomy.formation.contacts import (
-    CONTACT_HOLD_S,
     HULL_EXTENT_MAX_M,
     ContactTrack,
     contact_predictions,
     continues_run,
     echo_point_ne_m,
-    gate_ratio,
+    live_tracks,
     nearest_neighbour,
+    nearest_track,
     on_mapped_obstacle,
     run_extent_m,
     start_track,
@@ -323,7 +323,10 @@ class VehicleLoop:
         # Each neighbour's progress report before its last: how fast its virtual point runs.
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
-        self._contacts: dict[int, ContactTrack] = {}  # each neighbour's hull as the range finder tracks it
+        self._contacts: dict[int, ContactTrack] = {}  # each hull the range finder tracks, by track number
+        self._next_contact = 1
+        self._sweep_max_rad = 0.0  # the widest bearing off the bow a range frame has come from (rad)
+        self._range_max_m = 0.0
         # A coast's headings (control/coast.py): the one it began on, and the one it turned to, off that,
         # to keep clear (None: none).
         self._coast_from: float | None = None
@@ -345,6 +348,7 @@ class VehicleLoop:
         self._held_deadline = math.inf
         self.mode_changes: list[tuple[float, MissionMode, FormationPattern]] = []
         self._logged_map_version = 0
+        self._logged_cleared = 0  # the map's count of obstacles it looked through, as last logged
         self._health = Health.OK
         # (length, half width) of each pattern for this fleet: fixed by its size and spacing.
         self._extents = {p: _extent_m(p, len(setup.fleet_ids), setup.spacing_m) for p in Pattern}
@@ -389,6 +393,9 @@ class VehicleLoop:
         if self.log is not None and self.avoid.map.version != self._logged_map_version:
             self._logged_map_version = self.avoid.map.version
             self.log.log_obstacles(t_s, self.avoid.obstacles)
+            if self.avoid.map.cleared != self._logged_cleared:
+                n, self._logged_cleared = self.avoid.map.cleared - self._logged_cleared, self.avoid.map.cleared
+                self.log.log_event(t_s, LogLevel.INFO, f"obstacle map: {n} obstacle(s) looked through, cleared")
         if not self._started:
             self._started = True
             # The formation starts where the vehicles are: the virtual point's progress is the one this
@@ -484,13 +491,17 @@ class VehicleLoop:
         A run wider than a hull is a rock's and is mapped as it comes; a narrow one waits for its end (the
         next ping, 50 ms on) to know it stayed narrow (autonomy/formation/contacts.py).
         """
-        if frame.range_m is None:
-            self._close_run()
-            return  # no return: nothing to map (and most pings in open water)
         # The map lives in this vehicle's own navigation frame: its position error moves the
         # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
         # points carry only the sensor's own errors (range noise, heading).
         est = dataclasses.replace(self.ekf.estimate(), position_std_m=0.0)
+        # What the sweep covers, as its own frames show it: where a hull it is not fixing again may be unseen.
+        self._sweep_max_rad = max(self._sweep_max_rad, abs(frame.bearing_rel_rad))
+        self._range_max_m = frame.max_range_m
+        self.avoid.look(frame, est)  # every beam shows water up to its return, whatever it met
+        if frame.range_m is None:
+            self._close_run()
+            return  # no return: nothing to map (and most pings in open water)
         point = echo_point_ne_m(est, frame)
         last = self._run_last
         if last is not None:
@@ -520,9 +531,8 @@ class VehicleLoop:
         current = est.current_ne_mps
         if on_mapped_obstacle(point, self.avoid.obstacles):
             return False
-        live = {vid: c for vid, c in self._contacts.items() if t - c.t_s <= CONTACT_HOLD_S}
-        heard = [*self._neighbour_reports.values(), *(c.as_report(current) for c in live.values())]
-        nearest = nearest_neighbour(point, t, heard, current)
+        self._contacts = live_tracks(self._contacts, est, self._sweep_max_rad, self._range_max_m)
+        nearest = nearest_neighbour(point, t, self._neighbour_reports.values(), current)
         if nearest is None:
             # No neighbour heard yet, at launch: a pack's hulls mapped then were rocks to fly round for
             # good (shipped `twelve` never formed), so a narrow return is dropped, and counted, while a
@@ -531,13 +541,13 @@ class VehicleLoop:
                 self.echoes_unheard += 1
                 return True
             return False
-        vid = nearest[0]
-        track = live.get(vid)
-        if track is not None and gate_ratio(point, t, track.as_report(current), current) <= 1.0:
-            self._contacts[vid] = update_track(track, point, t)
+        key = nearest_track(point, t, self._contacts, current)
+        if key is not None:
+            track = self._contacts[key] = update_track(self._contacts[key], point, t)
         else:
-            self._contacts[vid] = start_track(self._neighbour_reports[vid], point, t, current)
-        self.hull_echoes[vid] += 1
+            key, self._next_contact = self._next_contact, self._next_contact + 1
+            track = self._contacts[key] = start_track(self._neighbour_reports[nearest[0]], point, t, current)
+        self.hull_echoes[track.vehicle_id] += 1
         return True
 
     def _on_depth(self, frame: DepthStateFrame) -> None:
@@ -1017,6 +1027,7 @@ class VehicleLoop:
 
     def _steer(self, t_s: float, est: Estimate) -> tuple[tuple[float, float], ControlDecision | None]:
         mode = self.mode
+        self._contacts = live_tracks(self._contacts, est, self._sweep_max_rad, self._range_max_m)
         # At the end of the path each vehicle surfaces when D reaches it, up to a TDMA cycle after the
         # coordinator's: one that stopped its propeller at once would be run into by the others, still
         # flying their slots in A.  So it keeps flying its slot on the way up and stops once surfaced.
