@@ -26,11 +26,12 @@ is nearest to in units of j's gate,
 
     |p - D_j(t)| / min(CONTACT_GATE_M + CONTACT_GATE_MPS (t - t_j), CONTACT_GATE_MAX_M)
 
-(D_j the dead reckoning of j's last report, at t_j, or of j's live track).
-The gate grows at 1 m/s, which is what the prediction error grows at (the
-percentiles above).  An echo beyond every gate is still the nearest's: with
-a few vehicles, the hull is some neighbour's whose report has run far off,
-which is the one most worth seeing.  Before any neighbour is heard (at
+(D_j the dead reckoning of j's last report, at t_j; a live track gates the
+same way, round its own run-on from its last fix).  The gate grows at 1 m/s,
+which is what the prediction error grows at (the percentiles above).  An
+echo beyond every neighbour's gate is still guessed the nearest's (its
+track's ``vehicle_id``): with a few vehicles, the hull is some neighbour's
+whose report has run far off, which is the one most worth seeing.  Before any neighbour is heard (at
 launch) a narrow return is dropped, and counted: the hulls of a pack of
 twelve mapped then were rocks to fly round for good, and the fleet never
 formed.
