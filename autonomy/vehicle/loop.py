@@ -491,17 +491,17 @@ class VehicleLoop:
         A run wider than a hull is a rock's and is mapped as it comes; a narrow one waits for its end (the
         next ping, 50 ms on) to know it stayed narrow (autonomy/formation/contacts.py).
         """
+        # What the sweep covers, as its own frames show it: where a hull it is not fixing again may be unseen.
+        self._sweep_max_rad = max(self._sweep_max_rad, abs(frame.bearing_rel_rad))
+        self._range_max_m = frame.max_range_m
+        self.avoid.look(frame, self.ekf.estimate())  # every beam shows water up to its return, whatever it met
+        if frame.range_m is None:
+            self._close_run()
+            return  # no return: nothing to map (and most pings in open water)
         # The map lives in this vehicle's own navigation frame: its position error moves the
         # vehicle and what it sees together, and the RAS-MPC tube already widens by it, so the
         # points carry only the sensor's own errors (range noise, heading).
         est = dataclasses.replace(self.ekf.estimate(), position_std_m=0.0)
-        # What the sweep covers, as its own frames show it: where a hull it is not fixing again may be unseen.
-        self._sweep_max_rad = max(self._sweep_max_rad, abs(frame.bearing_rel_rad))
-        self._range_max_m = frame.max_range_m
-        self.avoid.look(frame, est)  # every beam shows water up to its return, whatever it met
-        if frame.range_m is None:
-            self._close_run()
-            return  # no return: nothing to map (and most pings in open water)
         point = echo_point_ne_m(est, frame)
         last = self._run_last
         if last is not None:
