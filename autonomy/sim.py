@@ -45,7 +45,7 @@ from autonomy.flightlog.topics import ESTIMATE, LogLevel, VehicleLog
 from autonomy.formation import Pattern
 from autonomy.lookup.tables import LookupTables
 from autonomy.records import CircleObstacle, Estimate
-from autonomy.scenario import CircleObstacleSection, DaemonCrashFault, Scenario
+from autonomy.scenario import CircleObstacleSection, DaemonCrashFault, PolygonObstacleSection, Scenario
 from autonomy.sim_faults import FaultPlan
 from autonomy.vehicle import VehicleLoop, VehicleSetup, VehicleTick
 from autonomy.vehicle.failsafe import FailsafeAction, FailsafeResponse
@@ -628,7 +628,12 @@ def run_scenario(
             for o in scenario.obstacles
             if isinstance(o, CircleObstacleSection)
         ]
-        draw_tracks([p for v in vehicles for p in v.log_paths], out_dir / "tracks.png", waypoints, truth)
+        polygons = [
+            [(float(n), float(e)) for n, e in o.vertices]
+            for o in scenario.obstacles
+            if isinstance(o, PolygonObstacleSection)
+        ]
+        draw_tracks([p for v in vehicles for p in v.log_paths], out_dir / "tracks.png", waypoints, truth, polygons)
     except Exception as exc:  # the picture is a convenience: a plotting failure must not lose the summary
         (out_dir / "tracks.error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
     return SimResult(summary, out_dir)

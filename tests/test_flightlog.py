@@ -345,6 +345,24 @@ def test_the_plot_is_a_png_of_some_size(tmp_path: Path) -> None:
     assert image.shape[0] > 400 and image.shape[1] > 600
 
 
+def test_the_plot_draws_the_polygon_obstacles_it_is_given(tmp_path: Path) -> None:
+    import matplotlib.image
+
+    from autonomy.flightlog.plot import plot
+
+    a = tmp_path / "a.mcap"
+    _synthetic(a, seconds=60.0, vehicle_id=1)
+    wall = [(40.0, -20.0), (40.0, 20.0), (45.0, 20.0), (45.0, -20.0)]
+
+    def reddish(png: Path) -> int:
+        rgb = matplotlib.image.imread(png)[..., :3]
+        return int(((rgb[..., 0] > 0.85) & (rgb[..., 1] < 0.8) & (rgb[..., 2] < 0.8)).sum())
+
+    bare = plot([a], tmp_path / "bare.png", obstacles=[])
+    walled = plot([a], tmp_path / "walled.png", obstacles=[], polygons=[wall])
+    assert reddish(walled) > reddish(bare) + 500
+
+
 def test_export_writes_a_header_and_one_row_per_message(every_topic: Path, tmp_path: Path) -> None:
     buffer = io.StringIO()
     assert export_csv(every_topic, T.POSE, buffer) == 1

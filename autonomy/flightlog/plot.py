@@ -20,7 +20,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only, never a window: the CLI runs headless
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Polygon
 from numpy.typing import NDArray
 
 from autonomy.flightlog.topics import ESTIMATE, MODE, OBSTACLES, VEHICLE_METADATA, obstacles_from_payload
@@ -88,8 +88,14 @@ def plot(
     out_png: str | os.PathLike[str],
     path_waypoints: Sequence[tuple[float, float]] | None = None,
     obstacles: Sequence[CircleObstacle] | None = None,
+    polygons: Sequence[Sequence[tuple[float, float]]] = (),
 ) -> Path:
-    """Draw the logs at ``paths`` (one per vehicle) into ``out_png``; returns its path."""
+    """Draw the logs at ``paths`` (one per vehicle) into ``out_png``; returns its path.
+
+    ``obstacles`` and ``polygons`` (vertices, north and east, m) are the
+    true ones where known (``rasauv sim`` passes its scenario's); without
+    ``obstacles`` the circles a log last characterised are drawn.
+    """
     if not paths:
         raise InputError("log plot: expected at least one flight log")
     tracks = [_read(p) for p in paths]
@@ -110,6 +116,9 @@ def plot(
         if o.safety_m > 0:
             r = o.radius_m + o.safety_m
             ax_map.add_patch(Circle((o.center_ne_m[1], o.center_ne_m[0]), r, fill=False, ls=":", color="tab:red"))
+    for vertices in polygons:
+        v = np.asarray(vertices, dtype=np.float64)
+        ax_map.add_patch(Polygon(v[:, ::-1], closed=True, color="tab:red", alpha=0.35))
     for i, tr in enumerate(tracks):
         c = colors[i % len(colors)]
         ax_map.plot(tr.y_m, tr.x_m, color=c, lw=1.4, label=tr.label)
