@@ -306,15 +306,17 @@ def passages_along(
     if not (math.isfinite(reach_m) and reach_m >= 0.0):
         raise InputError(f"passages_along: expected reach_m >= 0, got {reach_m!r}")
     found: list[Passage] = []
-    for i, j in _candidate_pairs(start_ne_m, end_ne_m, obstacles, reach_m):
+    pairs = _candidate_pairs(start_ne_m, end_ne_m, obstacles, reach_m)
+    crossed = _gates_crossed(*circles_ne_m(obstacles), pairs)
+    for (i, j), blocked in zip(pairs, crossed, strict=True):
+        if blocked:
+            continue
         geometry, through = passage_between(obstacles[i], obstacles[j], start_ne_m, end_ne_m)
         if through:
             relation = PathRelation.THROUGH
         elif geometry.lateral_m <= reach_m and geometry.along_m >= 0.0:
             relation = PathRelation.BESIDE
         else:
-            continue
-        if _gate_crosses_another(obstacles, i, j):
             continue
         width = classify_passage(geometry.criterion_m, pattern_width_m, vehicle_margin_m)
         found.append(Passage(i, j, geometry, width, relation))
@@ -345,22 +347,38 @@ def _candidate_pairs(
     return [(int(a), int(b)) for a, b in zip(i[keep], j[keep], strict=True)]
 
 
-def _gate_crosses_another(obstacles: Sequence[CircleObstacle], i: int, j: int) -> bool:
-    """Whether the free gate ``[C1 + R1 u, C2 - R2 u]`` of circles i and j enters a third circle (R_k, strictly).
+_PAIRS_PER_BLOCK = 2048
+"""Pairs tested against every circle at once in :func:`_gates_crossed` (a block is pairs x circles floats)."""
+
+
+def _gates_crossed(centres_ne_m: FloatArray, radii_m: FloatArray, pairs: list[tuple[int, int]]) -> NDArray[np.bool_]:
+    """(P,) for each pair (i, j) whether its free gate ``[C_i + R_i u, C_j - R_j u]`` enters a third circle
+    (R_k, strictly).
 
     Circles that touch or overlap have no free gate (a point in their
     overlap): nothing crosses it, and the pair reads blocked on its own.
+    Vectorised over pairs and circles: with walls as parts and their
+    shadows, a map holds hundreds of circles and the pairs run to thousands
+    a look; this screen runs before the scalar geometry, which only the
+    pairs it leaves get.
     """
-    o1, o2 = obstacles[i], obstacles[j]
-    c1, c2 = np.asarray(o1.center_ne_m, dtype=np.float64), np.asarray(o2.center_ne_m, dtype=np.float64)
-    span = float(np.hypot(*(c2 - c1)))
-    gap = span - o1.radius_m - o2.radius_m
-    if gap <= 0.0 or len(obstacles) < 3:
-        return False
-    u = (c2 - c1) / span
-    g1 = c1 + o1.radius_m * u
-    others = [k for k in range(len(obstacles)) if k not in (i, j)]
-    centres, radii = circles_ne_m(obstacles[k] for k in others)
-    s = np.clip((centres - g1) @ u, 0.0, gap)
-    nearest = g1 + s[:, None] * u
-    return bool(np.any(np.hypot(*(centres - nearest).T) < radii))
+    out = np.zeros(len(pairs), dtype=np.bool_)
+    if len(pairs) == 0 or radii_m.shape[0] < 3:
+        return out
+    ij = np.asarray(pairs, dtype=np.intp)
+    for lo in range(0, ij.shape[0], _PAIRS_PER_BLOCK):
+        i, j = ij[lo : lo + _PAIRS_PER_BLOCK, 0], ij[lo : lo + _PAIRS_PER_BLOCK, 1]
+        c1, c2 = centres_ne_m[i], centres_ne_m[j]  # (P, 2)
+        span = np.hypot(*(c2 - c1).T)
+        gap = span - radii_m[i] - radii_m[j]
+        u = (c2 - c1) / np.where(span > 0.0, span, 1.0)[:, None]
+        g1 = c1 + radii_m[i][:, None] * u
+        rel = centres_ne_m[None] - g1[:, None]  # (P, M, 2)
+        s = np.clip(np.einsum("pmk,pk->pm", rel, u), 0.0, np.maximum(gap, 0.0)[:, None])
+        off = rel - s[..., None] * u[:, None]
+        inside = np.hypot(off[..., 0], off[..., 1]) < radii_m[None]
+        rows = np.arange(i.shape[0])
+        inside[rows, i] = False
+        inside[rows, j] = False
+        out[lo : lo + i.shape[0]] = (gap > 0.0) & inside.any(axis=1)
+    return out
