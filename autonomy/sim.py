@@ -718,7 +718,9 @@ def _robustness(vehicles: list[_Vehicle]) -> dict[str, Any]:
     ``stops``: each declared stop (a safe stop held past its limit), with its reason; ``stalls``: each time
     the dead-end watchdog moved the mission on (MissionEvent.STALLED), with the mode it found stuck;
     ``hull_echoes``: range-finder returns the vehicles took as a neighbour's hull (a contact, not a rock);
-    ``obstacles_cleared``: obstacles gone from a vehicle's map because its range finder looked through them.
+    ``obstacles_cleared``: obstacles gone from a vehicle's map because its range finder looked through them;
+    ``obstacles_trimmed``: obstacles that lost only the points it looked through (a hull's echoes that had
+    joined a rock).
     """
     spells: Counter[str] = Counter()
     for v in vehicles:
@@ -739,6 +741,7 @@ def _robustness(vehicles: list[_Vehicle]) -> dict[str, Any]:
         "aborts": aborts,
         "hull_echoes": sum(sum(v.loop.hull_echoes.values()) for v in vehicles if v.loop is not None),
         "obstacles_cleared": sum(v.loop.avoid.map.cleared for v in vehicles if v.loop is not None),
+        "obstacles_trimmed": sum(v.loop.avoid.map.trimmed for v in vehicles if v.loop is not None),
         "stops": sorted(stops, key=lambda s: (s["t_s"], s["vehicle"])),
         "stalls": sorted(
             (

@@ -103,3 +103,19 @@ def test_a_neighbours_report_of_what_was_looked_through_is_not_taken_again_unles
     assert len(m) == held and m.refuted_reports == 1
     m.add_sighting(ObstacleSighting(71.0, 2, (60.0, -30.0), 3.0, 0.3, obstacle_id=7))
     assert len(m) == held + 1
+
+
+def test_a_rock_a_hulls_echoes_joined_loses_only_what_the_sweep_looked_through() -> None:
+    m = ObstacleMap(ObstacleMapConfig(safety_m=4.0))
+    fly(m, World((Circle((40.0, 12.0), 4.0),)), (0.0, 0.0), 12.0)
+    _hull_phantom(m, (36.0, 5.0))  # a neighbour passing close: its echoes link to the rock's
+    assert len(m) == 1
+    # The hull has gone: beams through where it was run on to something 50 m off; none meets the rock.
+    est = Estimate(30.0, 16.0, 5.0, 0.0, SPEED_MPS, 0.0, 0.0)
+    for i, bearing in enumerate(np.tile(np.linspace(-0.08, 0.08, 9), 4)):
+        m.add_look(RangeFrame(30.0 + 0.05 * i, float(bearing), 50.0 + 0.3 * (i % 2), 60.0), est)
+        if i % 2:
+            m.tick(30.0 + 0.05 * i)
+    (kept,) = m.records()
+    assert m.cleared == 0 and m.trimmed >= 1
+    assert math.dist(kept.center_ne_m, (40.0, 12.0)) < 1.5 and kept.radius_m < 5.5

@@ -82,12 +82,13 @@ sender's sweeps have seen".  A heuristic (sightings are not independent),
 monotone in sightings and bounded by 1.
 
 Free space (clearing.py): every ping, whatever it returned, is also a look
-along its beam (:meth:`ObstacleMap.add_look`).  An obstacle that
-``clear_looks`` beams have looked straight through since its last own
-sighting, and none saw again, is not there: it goes from the map, and a
-neighbour's report of it (same sender, same id, about the same place) is not
+along its beam (:meth:`ObstacleMap.add_look`).  Once ``clear_looks`` beams
+have looked straight through an obstacle since its last own sighting, what
+they looked through is not there: those points go, the obstacle is refitted
+to the rest, and goes from the map when nothing is left; a neighbour's
+report looked through (same sender, same id, about the same place) is not
 taken again (:attr:`ObstacleMap.refuted_reports` counts those).  The
-points tested are its own hull points and each neighbour's centre.  Only
+points tested are its own cells' points and each neighbour's centre.  Only
 while the range finder is seen to work (a return that differs from the ping
 before it, within ``clear_alive_s``): a dead or stuck sensor reads as
 endless water, and must never wipe the rocks the map holds.  What this
@@ -653,6 +654,10 @@ class _Track:
     shared: EnclosingCircle | None = None
     looked_through: int = 0
     """Beams that looked through it since its last own sighting (clearing.py)."""
+    cell_looked: NDArray[np.bool_] = field(default_factory=lambda: np.empty(0, dtype=np.bool_))
+    """Per cell point: a beam looked through it since the last own sighting."""
+    heard_looked: set[tuple[int, int]] = field(default_factory=set)
+    """The reports whose centre a beam looked through since the last own sighting."""
 
 
 class ObstacleMap:
@@ -682,6 +687,8 @@ class ObstacleMap:
         self._refuted: dict[tuple[int, int], tuple[float, float]] = {}
         self.cleared = 0
         """Obstacles removed because the range finder looked through them."""
+        self.trimmed = 0
+        """Obstacles that lost the points the range finder looked through, and kept the rest."""
         self.refuted_reports = 0
         """Neighbours' reports not taken again: of an obstacle this map looked through."""
 
@@ -730,8 +737,9 @@ class ObstacleMap:
         if len(pool) == 0:
             self._pool = pool
             removed: list[int] = []
-            self._clear(set(), removed)
-            return self._finish([], [], removed) if removed else MapUpdate(self._version)
+            trimmed: list[int] = []
+            self._clear(set(), removed, trimmed)
+            return self._finish([], trimmed, removed) if removed or trimmed else MapUpdate(self._version)
         labels = cluster_points(pool.points_ne_m, self.config.link_distance_m)
         order = np.argsort(labels, kind="stable")
         bounds = np.flatnonzero(np.diff(labels[order])) + 1
@@ -760,7 +768,7 @@ class ObstacleMap:
                 continue
             consumed[idx] = True
         self._pool = _select(pool, ~consumed)
-        self._clear(set(created + refined), removed)
+        self._clear(set(created + refined), removed, refined)
         return self._finish(created, refined, removed)
 
     def add_sighting(self, sighting: ObstacleSighting) -> MapUpdate:
@@ -909,12 +917,24 @@ class ObstacleMap:
 
     # --------------------------------------------------------------- internals
 
-    def _clear(self, sighted: set[int], removed: list[int]) -> None:
-        """Count this tick's looks through each obstacle not sighted again; remove those looked through enough."""
+    def _clear(self, sighted: set[int], removed: list[int], trimmed: list[int]) -> None:
+        """Count this tick's looks through each obstacle not sighted again; take out what they looked through.
+
+        Once ``clear_looks`` beams have looked through an obstacle since its
+        last own sighting, what they passed goes: its own points (each cell's,
+        every point a part or the hull stands on) and the neighbours' centres
+        that a beam looked through.  What no beam passed stays, and the
+        obstacle is refitted to it (``trimmed``); one left with no point and
+        no report goes (``removed``).  Whole, a rock went with the echoes of a
+        hull that had passed close enough to join it: on gen-paper-176-short
+        the 25 m rock was cleared and a vehicle flew 16 m into it.  A beam
+        cannot look through a rock's own surface, so those points stay.
+        """
         looks, self._looks = self._looks, []
         for oid in sighted:
             if oid in self._tracks:
                 self._tracks[oid].looked_through = 0
+                self._tracks[oid].heard_looked.clear()
         if not looks or not self._tracks:
             return
         beams = np.array(looks, dtype=np.float64)
@@ -922,24 +942,59 @@ class ObstacleMap:
         for oid, track in list(self._tracks.items()):
             if oid in sighted:
                 continue
-            heard = [r.center_ne_m for r in track.heard.values()]
-            points = np.concatenate([track.own_points, np.array(heard, dtype=np.float64).reshape(-1, 2)])
+            n = track.cell_points.shape[0]
+            if track.cell_looked.shape[0] != n:
+                track.cell_looked = np.zeros(n, dtype=np.bool_)
+            heard_keys = sorted(track.heard)
+            heard = np.array([track.heard[k].center_ne_m for k in heard_keys], dtype=np.float64).reshape(-1, 2)
             through = looked_through(
                 beams[:, 0:2],
                 beams[:, 2:4],
                 beams[:, 4],
-                points,
+                np.concatenate([track.cell_points, heard]),
                 lateral_m=c.clear_lateral_m,
                 beyond_m=c.clear_beyond_m,
             )
             track.looked_through += int(through.any(axis=1).sum())
-            if track.looked_through >= c.clear_looks:
-                for key, report in track.heard.items():
-                    self._refuted[key] = report.center_ne_m
-                    self._filed.pop(key, None)
+            hit: NDArray[np.bool_] = np.asarray(through.any(axis=0))
+            track.cell_looked |= hit[:n]
+            track.heard_looked.update(key for key, h in zip(heard_keys, hit[n:], strict=True) if h)
+            if track.looked_through < c.clear_looks:
+                continue
+            if self._trim(track):
+                trimmed.append(oid)
+                self.trimmed += 1
+            else:
                 del self._tracks[oid]
                 removed.append(oid)
                 self.cleared += 1
+
+    def _trim(self, track: _Track) -> bool:
+        """Drop what the beams looked through (:meth:`_clear`), refit to the rest; False: nothing is left."""
+        for key in track.heard_looked:
+            report = track.heard.pop(key, None)
+            if report is not None:  # not filed elsewhere since (a newer report of it moved)
+                self._refuted[key] = report.center_ne_m
+                self._filed.pop(key, None)
+        gone = track.cell_looked
+        emptied = set(np.unique(track.cell_keys[gone]).tolist())
+        track.cell_points, track.cell_sigma = track.cell_points[~gone], track.cell_sigma[~gone]
+        track.cell_keys = track.cell_keys[~gone]
+        left = set(np.unique(track.cell_keys).tolist())
+        for key in emptied - left:
+            track.own_parts.pop(key, None)
+            track.cell_shadows.pop(key, None)
+            track.cell_look.pop(key, None)
+        track.dirty.update(emptied & left)
+        # Every point of the hull is one of its cell's hull points: the hull of what is left is theirs.
+        track.own_points, track.own_sigma = _hull(track.cell_points, track.cell_sigma)
+        track.cell_looked = np.zeros(track.cell_points.shape[0], dtype=np.bool_)
+        track.heard_looked.clear()
+        track.looked_through = 0
+        if track.own_points.shape[0] == 0 and not track.heard:
+            return False
+        self._refit(track)
+        return True
 
     def _new_track(self, t_s: float) -> _Track:
         track = _Track(self._next_id, t_s, t_s)
@@ -1073,6 +1128,7 @@ class ObstacleMap:
         track.cell_points = np.concatenate([track.cell_points[~touched], p])
         track.cell_sigma = np.concatenate([track.cell_sigma[~touched], s])
         track.cell_keys = np.concatenate([track.cell_keys[~touched], k])
+        track.cell_looked = np.zeros(track.cell_keys.shape[0], dtype=np.bool_)  # a sighting: looks count afresh
         track.dirty.update(int(key) for key in np.unique(keys))
 
     def _refit_parts(self, track: _Track) -> None:

@@ -349,6 +349,7 @@ class VehicleLoop:
         self.mode_changes: list[tuple[float, MissionMode, FormationPattern]] = []
         self._logged_map_version = 0
         self._logged_cleared = 0  # the map's count of obstacles it looked through, as last logged
+        self._logged_trimmed = 0  # ... and of those it looked partly through
         self._health = Health.OK
         # (length, half width) of each pattern for this fleet: fixed by its size and spacing.
         self._extents = {p: _extent_m(p, len(setup.fleet_ids), setup.spacing_m) for p in Pattern}
@@ -396,6 +397,11 @@ class VehicleLoop:
             if self.avoid.map.cleared != self._logged_cleared:
                 n, self._logged_cleared = self.avoid.map.cleared - self._logged_cleared, self.avoid.map.cleared
                 self.log.log_event(t_s, LogLevel.INFO, f"obstacle map: {n} obstacle(s) looked through, cleared")
+            if self.avoid.map.trimmed != self._logged_trimmed:
+                n, self._logged_trimmed = self.avoid.map.trimmed - self._logged_trimmed, self.avoid.map.trimmed
+                self.log.log_event(
+                    t_s, LogLevel.INFO, f"obstacle map: {n} obstacle(s) looked partly through, kept what was met"
+                )
         if not self._started:
             self._started = True
             # The formation starts where the vehicles are: the virtual point's progress is the one this
