@@ -202,7 +202,13 @@ class ObstacleMapConfig:
             the passages and the flight log.
         shadow_parts: how many circles of a part's size each part of a face
             seen from one side gets stacked behind it, where its body lies
-            (:func:`shadow_circles`, :func:`body_direction`); 0: none.
+            (:func:`shadow_circles`, :func:`body_direction`); 0: none.  Six
+            parts of 3.5 to 4.5 m reach 20 to 27 m behind the face: the
+            depth of the rocks that close the generated blocked gaps (radius
+            11 to 16 m).  Two reached 7 to 9 m, and the water behind read
+            open: a vehicle pressed into the corner of a wall and such a rock
+            took its safe stop's way out through the face (gen-blocked_gap-18,
+            -5, -58 and -157-short, 1 to 9 m into the rock).
         clear_lateral_m, clear_beyond_m: a beam looked through a mapped point
             when its axis passed within the first of it and it ran on past it
             by more than the second (clearing.py).  0.5 m: a rock's surface
@@ -232,7 +238,7 @@ class ObstacleMapConfig:
     fit_max_radius_m: float = 100.0
     fit_max_rms_m: float = 1.0
     part_max_radius_m: float = 4.0
-    shadow_parts: int = 2
+    shadow_parts: int = 6
     clear_lateral_m: float = 0.5
     clear_beyond_m: float = 2.0
     clear_looks: int = 6
