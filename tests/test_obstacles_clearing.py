@@ -12,7 +12,7 @@ from autonomy.records import Estimate
 from bridge.records import RangeFrame
 from vehicle_model.sensors import RangeFinder, RangeFinderConfig
 from vehicle_model.state import PSI, STATE_SIZE, X, Y
-from vehicle_model.world import Circle, World
+from vehicle_model.world import Circle, Polygon, World
 
 RATE_HZ = 20.0
 SPEED_MPS = 1.5
@@ -119,3 +119,20 @@ def test_a_rock_a_hulls_echoes_joined_loses_only_what_the_sweep_looked_through()
     (kept,) = m.records()
     assert m.cleared == 0 and m.trimmed >= 1
     assert math.dist(kept.center_ne_m, (40.0, 12.0)) < 1.5 and kept.radius_m < 5.5
+
+
+def test_a_trimmed_rock_that_turns_out_a_wall_maps_its_parts() -> None:
+    """The cells a trim emptied have no part to compute when the track is found not to be one round rock."""
+    rock = Circle((40.0, 12.0), 4.0)
+    m = ObstacleMap(ObstacleMapConfig(safety_m=4.0))
+    fly(m, World((rock,)), (0.0, 0.0), 12.0)
+    _hull_phantom(m, (36.0, 5.0))
+    est = Estimate(30.0, 16.0, 5.0, 0.0, SPEED_MPS, 0.0, 0.0)
+    for i, bearing in enumerate(np.tile(np.linspace(-0.08, 0.08, 9), 4)):
+        m.add_look(RangeFrame(30.0 + 0.05 * i, float(bearing), 50.0 + 0.3 * (i % 2), 60.0), est)
+        if i % 2:
+            m.tick(30.0 + 0.05 * i)
+    assert m.trimmed >= 1
+    wall = Polygon(((20.0, 7.0), (60.0, 7.0), (60.0, 8.0), (20.0, 8.0)))  # against the rock's near side
+    fly(m, World((rock, wall)), (0.0, -4.0), 30.0, t0_s=40.0)
+    assert any(r.parts for r in m.records())

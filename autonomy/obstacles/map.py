@@ -991,6 +991,9 @@ class ObstacleMap:
             track.own_parts.pop(key, None)
             track.cell_shadows.pop(key, None)
             track.cell_look.pop(key, None)
+        # A round track's cells stay dirty until it is not round: an emptied one has no part to compute
+        # (paper-fig6 seed 1 stopped on it, a part asked of no points).
+        track.dirty.difference_update(emptied - left)
         track.dirty.update(emptied & left)
         # Every point of the hull is one of its cell's hull points: the hull of what is left is theirs.
         track.own_points, track.own_sigma = _hull(track.cell_points, track.cell_sigma)
