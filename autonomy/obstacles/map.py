@@ -1213,12 +1213,16 @@ class ObstacleMap:
             by_sender.setdefault(sender, []).append(report)
         heard_parts: list[EnclosingCircle] = []
         n = c.neighbour_perimeter_points
+        whole = own is not None and not self._part_sized(own.radius_m)
         for all_reports in by_sender.values():
             small = [r for r in all_reports if self._part_sized(r.radius_m)]
             reports = all_reports
-            if len(small) >= 2:
+            if len(small) >= 2 or (small and whole):
                 # That sender's parts of a wall: circles of their own, never joined (their enclosing circle is
-                # the wall's one circle again) nor averaged with this vehicle's circle.
+                # the wall's one circle again) nor averaged with this vehicle's circle.  One part beside an own
+                # circle larger than any part is a part too: averaged as that sender's whole estimate, the one
+                # face part of O2 a neighbour had sent pulled this vehicle's O2 14 m toward O3 (paper-fig6,
+                # seed 6); the thin passage read blocked, and the fleet flew it in the triangle, 1.6 m off O2.
                 heard_parts += [EnclosingCircle(r.center_ne_m, r.radius_m) for r in small]
                 reports = [r for r in all_reports if not self._part_sized(r.radius_m)]
             if not reports:
