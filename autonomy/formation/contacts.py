@@ -178,6 +178,21 @@ def gate_ratio(
     return math.hypot(point_ne_m[0] - at[0], point_ne_m[1] - at[1]) / gate
 
 
+def _least_gate_ratio(
+    point_ne_m: tuple[float, float],
+    t_s: float,
+    keyed_reports: Iterable[tuple[int, NeighbourReport]],
+    current_ne_mps: tuple[float, float],
+) -> tuple[int, float] | None:
+    """The key whose report the echo is nearest to in units of its gate, and that ratio; None: no report."""
+    best: tuple[int, float] | None = None
+    for key, report in keyed_reports:
+        ratio = gate_ratio(point_ne_m, t_s, report, current_ne_mps)
+        if best is None or ratio < best[1]:
+            best = (key, ratio)
+    return best
+
+
 def nearest_track(
     point_ne_m: tuple[float, float],
     t_s: float,
@@ -185,12 +200,9 @@ def nearest_track(
     current_ne_mps: tuple[float, float] = (0.0, 0.0),
 ) -> int | None:
     """The key of the track whose gate holds the echo, the nearest in units of its gate; None: no gate holds it."""
-    best: tuple[int, float] | None = None
-    for key, track in tracks.items():
-        ratio = gate_ratio(point_ne_m, t_s, track.as_report(current_ne_mps), current_ne_mps)
-        if ratio <= 1.0 and (best is None or ratio < best[1]):
-            best = (key, ratio)
-    return None if best is None else best[0]
+    keyed = ((key, track.as_report(current_ne_mps)) for key, track in tracks.items())
+    best = _least_gate_ratio(point_ne_m, t_s, keyed, current_ne_mps)
+    return best[0] if best is not None and best[1] <= 1.0 else None
 
 
 def nearest_neighbour(
@@ -204,12 +216,7 @@ def nearest_neighbour(
     None: no neighbour heard.  The ratio may be over 1: a neighbour whose
     report has dead-reckoned far off is still where some hull is.
     """
-    best: tuple[int, float] | None = None
-    for r in reports:
-        ratio = gate_ratio(point_ne_m, t_s, r, current_ne_mps)
-        if best is None or ratio < best[1]:
-            best = (r.vehicle_id, ratio)
-    return best
+    return _least_gate_ratio(point_ne_m, t_s, ((r.vehicle_id, r) for r in reports), current_ne_mps)
 
 
 @dataclass(frozen=True)
@@ -232,6 +239,12 @@ class ContactTrack:
     @property
     def velocity_ne_mps(self) -> tuple[float, float]:
         return (float(self.x[2]), float(self.x[3]))
+
+    def run_on_ne_m(self, times_s: ArrayLike) -> FloatArray:
+        """(S, 2) where the track's hull is at each of ``times_s``, run on at its velocity from its last fix."""
+        dt = np.atleast_1d(np.asarray(times_s, dtype=np.float64)) - self.t_s
+        out: FloatArray = np.column_stack([self.x[0] + self.x[2] * dt, self.x[1] + self.x[3] * dt])
+        return out
 
     def as_report(self, current_ne_mps: tuple[float, float] = (0.0, 0.0)) -> NeighbourReport:
         """The track as a NeighbourReport (speed and heading through the water, as a NAV's), for the gate."""
@@ -304,8 +317,8 @@ def live_tracks(
         if age <= CONTACT_HOLD_S:
             out[key] = c
         elif age <= CONTACT_UNSEEN_HOLD_S:
-            now = (c.x[0] + c.x[2] * age, c.x[1] + c.x[3] * age)
-            if not in_sweep(now, est, sweep_max_rad, range_m):
+            now = c.run_on_ne_m(est.t_s)[0]
+            if not in_sweep((float(now[0]), float(now[1])), est, sweep_max_rad, range_m):
                 out[key] = c
     return out
 
@@ -323,7 +336,5 @@ def contact_predictions(
     for _, c in sorted(tracks.items()):
         if t0_s - c.t_s > CONTACT_UNSEEN_HOLD_S:
             continue
-        dt = t0_s + tau - c.t_s
-        positions = np.column_stack([c.x[0] + c.x[2] * dt, c.x[1] + c.x[3] * dt])
-        out.append(NeighbourPrediction(c.vehicle_id, t0_s, positions, None, reported_t_s=c.t_s))
+        out.append(NeighbourPrediction(c.vehicle_id, t0_s, c.run_on_ne_m(t0_s + tau), None, reported_t_s=c.t_s))
     return tuple(out)
