@@ -789,6 +789,7 @@ def _summary(
     world = scenario.world()
     goal = scenario.path.waypoints[-1]
     clearance = math.inf
+    nearest_rock: dict[str, Any] | None = None
     collisions = 0
     ekf_err: list[float] = []
     slot_err: list[float] = []
@@ -797,7 +798,10 @@ def _summary(
         pts = np.array([(x, y) for _, x, y in v.truth])
         if len(world) and pts.size:
             c = world.clearance_m(pts)
-            clearance = min(clearance, float(np.min(c)))
+            k = int(np.argmin(c))
+            if c[k] < clearance:
+                clearance = float(c[k])
+                nearest_rock = {"t_s": v.truth[k][0], "vehicle": v.vid, "at_ne_m": [float(pts[k, 0]), float(pts[k, 1])]}
             collisions += int(np.sum((c[1:] <= 0.0) & (c[:-1] > 0.0)) + (c[0] <= 0.0))
         for tick, (_, x, y) in zip(v.ticks, v.truth, strict=True):
             if tick is None:
@@ -808,6 +812,7 @@ def _summary(
             if tick.decision is not None and tick.decision.relooked:
                 steps_ms.append(tick.decision.compute_ms)
     separation = math.inf
+    nearest_pair: dict[str, Any] | None = None
     formation_err: list[float] = []
     touching: set[tuple[int, int]] = set()
     n = min(len(v.truth) for v in vehicles)
@@ -820,7 +825,13 @@ def _summary(
                 if abs(va.depth_m[i] - vb.depth_m[i]) >= VERTICAL_CLEAR_M:
                     continue  # one above the other: they pass
                 d = math.hypot(xa - xb, ya - yb)
-                separation = min(separation, d)
+                if d < separation:
+                    separation = d
+                    nearest_pair = {
+                        "t_s": va.truth[i][0],
+                        "vehicles": [va.vid, vb.vid],
+                        "at_ne_m": [[xa, ya], [xb, yb]],
+                    }
                 if d < CONTACT_M and (a, b) not in touching:
                     touching.add((a, b))
                     collisions += 1
@@ -844,6 +855,9 @@ def _summary(
         "collisions": collisions,
         "min_clearance_m": clearance if math.isfinite(clearance) else None,
         "min_separation_m": separation if math.isfinite(separation) else None,
+        # Where and when: the first thing anyone asks of a run that came too close (true positions).
+        "min_clearance_at": nearest_rock,
+        "min_separation_at": nearest_pair,
         "cross_track_rms_m": rms_or_none(slot_err),
         "formation_error_rms_m": rms_or_none(formation_err),
         "ekf_position_rms_m": rms_or_none(ekf_err),

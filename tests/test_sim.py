@@ -55,6 +55,16 @@ def test_the_summary_has_the_schema_fields(run: Path) -> None:
     assert summary["min_separation_m"] > 3.0
 
 
+@pytest.mark.slow
+def test_the_summary_says_where_and_when_the_closest_approach_was(run: Path) -> None:
+    summary = json.loads((run / "summary.json").read_text())
+    at = summary["min_separation_at"]
+    (xa, ya), (xb, yb) = at["at_ne_m"]
+    assert sorted(at["vehicles"]) in ([1, 2], [1, 3], [2, 3])
+    assert 0.0 <= at["t_s"] <= summary["sim_time_s"]
+    assert ((xa - xb) ** 2 + (ya - yb) ** 2) ** 0.5 == pytest.approx(summary["min_separation_m"])
+
+
 def test_no_plot_leaves_the_picture_out_and_the_summary_and_logs_in(tmp_path: Path) -> None:
     text = _short_survey(tmp_path).read_text().replace("duration_s = 400.0", "duration_s = 5.0")
     scenario = tmp_path / "five-seconds.toml"
