@@ -12,7 +12,7 @@ from autonomy.bench.ekf import ORIGIN, run_trial
 from autonomy.bench.plant import emulated_plant
 from autonomy.estimation import EkfConfig, Health, NavigationEkf, Sensor
 from autonomy.estimation.measurements import ahrs_H, ahrs_h, dvl_H, dvl_h, range_H, range_h
-from autonomy.estimation.process import PSI, X, Y, jacobian, propagate, state_rate
+from autonomy.estimation.process import CE, CN, PSI, X, Y, jacobian, propagate, state_rate
 from autonomy.vehicle.stages import launch_ekf, take_frames
 from bridge.records import ActuatorCommand, ActuatorFrame, AhrsFrame, DepthState, DepthStateFrame, DvlFrame, GpsFrame
 from vehicle_model import (
@@ -110,6 +110,53 @@ def test_gating_rejects_a_50_m_gps_jump_and_counts_it(k: ModelCoefficients) -> N
     assert ekf.rejected[(Sensor.GPS, "gate")] == 1
     assert log[-1]["reason"] == "gate" and log[-1]["sensor"] == "gps"
     assert abs(ekf.x[X] - before[X]) < 5.0  # predicted forward, not pulled 50 m
+
+
+def test_an_ahrs_gated_out_for_the_lockout_re_anchors_the_heading(k: ModelCoefficients) -> None:
+    log: list[dict[str, object]] = []
+    clock = Clock()
+    config = EkfConfig(origin_lat_deg=ORIGIN[0], origin_lon_deg=ORIGIN[1])
+    ekf = NavigationEkf(k, config, clock, log=log.append)
+    ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)  # the filter holds north; the vehicle heads 0.6 rad
+    used = []
+    for i in range(1, 51):  # 5 s of AHRS at 10 Hz
+        clock.t = 0.1 * i
+        used.append(ekf.process(AhrsFrame(clock.t, 0.6, 0.0)))
+    first = used.index(True)
+    assert not any(used[:first]) and 0.1 * (first + 1) >= config.lockout_s
+    assert ekf.reanchored[Sensor.AHRS] == 1 and abs(ekf.x[PSI] - 0.6) < 0.01
+    assert all(used[first:])  # anchored again, it follows the AHRS
+    assert any(r.get("event") == "reanchored" and r.get("sensor") == "ahrs" for r in log)
+
+
+def test_a_dvl_gated_out_for_the_lockout_re_anchors_the_current_it_reads(k: ModelCoefficients) -> None:
+    ekf, clock = _ekf(k)
+    ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)  # at rest, heading north
+    for i in range(1, 201):  # 20 s of still water: the filter is sure there is no current
+        clock.t = 0.1 * i
+        ekf.process(DvlFrame(clock.t, 0.0, 0.0))
+        ekf.process(AhrsFrame(clock.t, 0.0, 0.0))
+    used = []
+    for i in range(201, 251):  # then a 0.8 m/s current setting east: the DVL reads it to starboard
+        clock.t = 0.1 * i
+        used.append(ekf.process(DvlFrame(clock.t, 0.0, 0.8)))
+        ekf.process(AhrsFrame(clock.t, 0.0, 0.0))
+    assert not used[0] and used[-1] and ekf.reanchored[Sensor.DVL] >= 1
+    assert abs(ekf.x[CE] - 0.8) < 0.1 and abs(ekf.x[CN]) < 0.1
+
+
+def test_gps_fixes_gated_out_for_the_lockout_re_anchor_the_position(k: ModelCoefficients) -> None:
+    ekf, clock = _ekf(k)
+    ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)
+    ekf.process(DepthStateFrame(0.0, DepthState.SURFACED))
+    lat, lon, _ = pymap3d.ned2geodetic(0.0, 60.0, 0.0, *ORIGIN, 0.0)  # truly 60 m east of the estimate
+    used = []
+    for t in range(1, 8):
+        clock.t = float(t)
+        used.append(ekf.process(GpsFrame(float(t), lat, lon, 2.0)))
+    assert used[:2] == [False, False] and used[-1]
+    assert ekf.reanchored[Sensor.GPS] == 1
+    assert abs(ekf.x[Y] - 60.0) < 3.0
 
 
 @pytest.mark.parametrize(

@@ -100,6 +100,9 @@ class EkfConfig(Settings):
     model error of a plant whose coefficients differ from the filter's by
     10 % (tested).  ``gate_probability`` is the chi-square quantile of the
     innovation gate: 1 would admit everything, so it must be below 1.
+    ``lockout_s``: how long the AHRS, the DVL or the GPS may be gated out, every
+    frame of it, before the filter takes it that it is the one that has gone
+    wrong, and re-anchors what that sensor measures (:meth:`Ekf._reanchor`).
     """
 
     origin_lat_deg: Annotated[float, Field(ge=-90.0, le=90.0)]
@@ -119,6 +122,7 @@ class EkfConfig(Settings):
     q_yaw_rate_rad2ps3: NonNegative = 2e-5
     q_current_m2ps3: NonNegative = 4e-6
     gate_probability: Annotated[float, Field(gt=0.5, lt=1.0)] = 1.0 - 1e-7
+    lockout_s: Positive = 3.0
     max_step_s: Positive = 0.1
     future_tolerance_s: NonNegative = 0.5
     dvl_timeout_s: Positive = 5.0
@@ -140,6 +144,9 @@ class EkfConfig(Settings):
 
 
 _TWO_PI = 2.0 * math.pi
+_ANCHORS = {Sensor.AHRS: (PSI, R), Sensor.GPS: (X, Y), Sensor.DVL: (CN, CE)}
+"""The states a sensor gated out for the lockout re-anchors: the AHRS's heading and rate, the GPS's position, and
+for the DVL the current (what the way over ground it reads leaves once the way through the water is taken)."""
 
 
 def _wrap_pi(angle_rad: float) -> float:
@@ -222,6 +229,8 @@ class NavigationEkf:
         self.last_seen: dict[Sensor, float] = {}
         self._last_heading: float | None = None
         self.last_nis: dict[Sensor, float] = {}
+        self._gated_since: dict[Sensor, float] = {}
+        self.reanchored: Counter[Sensor] = Counter()
         # derived from x and P, refreshed by _set (filterpy's initial P until the first one)
         self._P_is_pd = True
         self._position_std_m = self._position_std_of(self._ekf.P)
@@ -431,11 +440,53 @@ class NavigationEkf:
         nis = float(y @ S_inv_y)
         self.last_nis[sensor] = nis
         if not nis <= self._gate[len(z)]:
+            since = self._gated_since.setdefault(sensor, t_s)
+            if sensor in _ANCHORS and t_s - since >= self.config.lockout_s:
+                return self._reanchor(sensor, t_s, z, R_, nis)
             return self._reject(sensor, "gate", t_s, nis)
+        self._gated_since.pop(sensor, None)
         x_post, P_post = _kalman_update(self._ekf.x, P, H, y.reshape(-1, 1), R_)
         self._set(x_post.ravel(), P_post)
         self.accepted[sensor] += 1
         self.last_seen[sensor] = t_s
+        return True
+
+    def _reanchor(
+        self, sensor: Sensor, t_s: float, z: NDArray[np.float64], R_: NDArray[np.float64], nis: float
+    ) -> bool:
+        """Put the states ``sensor`` measures where it says, with its own variance, and forget their correlations.
+
+        A gate keeps one bad frame out; a sensor gated out frame after frame for ``lockout_s`` is one the
+        filter has left.  In gen-rock_field-16-short a vehicle launched at rest in a 0.29 m/s current took
+        the current for its own way backwards, so turned the rudder's yaw the wrong way; its heading left the
+        AHRS's by 0.6 rad, the gate shut on every AHRS frame after, and then on every GPS fix at the surface:
+        67 m out and growing to the end of the mission.  The AHRS's heading and rate, the DVL's way over
+        ground and the GPS's position are what the vehicle navigates by, so after that long it is the filter
+        that is wrong.
+        """
+        x, P = self.x, self.P
+        states = _ANCHORS[sensor]
+        values = z.copy()
+        variances = np.diag(R_).copy()
+        if sensor is Sensor.AHRS:
+            values[0] = _wrap_pi(float(z[0] - x[BIAS]))  # the heading the AHRS reads, less the bias held
+        elif sensor is Sensor.DVL:
+            # The DVL reads the way over ground, u + R(psi)' c: the speed through the water follows the
+            # propeller, so what is left over is the current's, c = R(psi) (dvl - (u, v)).
+            bu, bv = z[0] - x[U], z[1] - x[V]
+            c, s_ = math.cos(x[PSI]), math.sin(x[PSI])
+            values = np.array([c * bu - s_ * bv, s_ * bu + c * bv])
+            variances = np.full(2, self.config.init_current_std_mps**2)
+        x[list(states)] = values
+        for state, variance in zip(states, variances, strict=True):
+            P[state, :], P[:, state] = 0.0, 0.0
+            P[state, state] = variance
+        self._set(x, P)
+        self._gated_since.pop(sensor, None)
+        self.reanchored[sensor] += 1
+        self.accepted[sensor] += 1
+        self.last_seen[sensor] = t_s
+        self._emit({"event": "reanchored", "sensor": str(sensor), "t_s": t_s, "nis": nis})
         return True
 
     # ---------------------------------------------------------------- outputs
