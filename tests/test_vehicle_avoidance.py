@@ -6,9 +6,10 @@ import numpy as np
 
 from autonomy.control.path import Path
 from autonomy.control.types import LegReference
+from autonomy.mission import MissionEvent
 from autonomy.obstacles.points import WorldPoints
 from autonomy.records import Estimate
-from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
+from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig, describe_passages
 from bridge.acoustic.messages import ObstacleMessage
 from bridge.records import MissionMode
 
@@ -80,3 +81,15 @@ def test_a_walls_parts_go_to_the_link_one_at_a_time_and_only_when_no_obstacle_wa
     assert len({m[0].obstacle_id for m in sent if m}) == parts == sum(len(m) for m in sent)
     # The stalest is sent again after share_every_s.
     assert len(avoid.tick(3.0 + 60.0)) == 1
+
+
+def test_a_passage_decision_says_what_it_saw_each_passage_its_class_and_free_width() -> None:
+    avoid = heard_o2_o3()
+    events = characterise(avoid, 140.0)
+    assert MissionEvent.PASSAGE_THIN in events
+    assert avoid.decision_reason.startswith("obstacles ") and " thin: " in avoid.decision_reason
+    assert "m free beyond 2 d_s" in avoid.decision_reason and "m ahead" in avoid.decision_reason
+
+
+def test_a_decision_with_no_passage_ahead_says_so() -> None:
+    assert describe_passages((), 120.0) == "no passage within 120 m ahead"

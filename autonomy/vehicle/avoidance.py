@@ -50,7 +50,18 @@ from autonomy.records import CircleObstacle, Estimate
 from bridge.acoustic.messages import ObstacleMessage
 from bridge.records import MissionMode, RangeFrame
 
-__all__ = ["Avoidance", "AvoidanceConfig"]
+__all__ = ["Avoidance", "AvoidanceConfig", "describe_passages"]
+
+
+def describe_passages(passages: tuple[Passage, ...], ahead_m: float) -> str:
+    """The passages a decision saw, for an operator: each pair's class, free width and distance ahead."""
+    if not passages:
+        return f"no passage within {ahead_m:.0f} m ahead"
+    return "; ".join(
+        f"obstacles {p.first}-{p.second} {p.width.value}: {p.geometry.criterion_m:.1f} m free beyond 2 d_s, "
+        f"gate {p.geometry.along_m:.0f} m ahead"
+        for p in passages
+    )
 
 
 @dataclass(frozen=True)
@@ -83,6 +94,8 @@ class Avoidance:
         self.config = config
         self.map = ObstacleMap(ObstacleMapConfig(safety_m=config.safety_m))
         self._decided: set[int] = set()
+        self.decision_reason = ""
+        """What the last passage decision saw: each passage ahead, its class and free width (for the log)."""
         self._shared: dict[int, ObstacleSighting] = {}  # own obstacle id (mod 64) -> what was last sent
         self._parts_sent: dict[int, ObstacleSighting] = {}  # a part's id (mod 64) -> what was last sent
         self._parts_due: dict[int, ObstacleSighting] = {}  # parts new or changed, not yet sent, oldest first
@@ -232,6 +245,7 @@ class Avoidance:
     def _decide(self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float) -> MissionEvent:
         passages = self._passages(point_ne_m, heading_rad, mission_width_m)
         self._decided.update(r.obstacle_id for r in self.map.records())
+        self.decision_reason = describe_passages(passages, self.config.range_m * 2.0)
         thin = self._thin_ahead(passages)
         if thin is not None:
             self._thin = thin

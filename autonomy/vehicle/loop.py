@@ -171,6 +171,7 @@ _FLEET_ACTIONS = frozenset(
     {ActionKind.SET_PATTERN, ActionKind.RESTORE_PATTERN, ActionKind.LOITER_HERE, ActionKind.RESUME_PATH}
 )
 """What the whole formation must do at once: a coordinator holds these back until the fleet hears its decision."""
+_PASSAGE_DECISIONS = frozenset({MissionEvent.PASSAGE_WIDE, MissionEvent.PASSAGE_THIN, MissionEvent.PASSAGE_BLOCKED})
 _NO_WAY_ON = frozenset({ControlStatus.SAFE_STOP, ControlStatus.INFEASIBLE})
 """A lookup's safe stop, a baseline's least-bad command: no way on that keeps what is never given up."""
 _LEVEL_FAILSAFES = (
@@ -689,17 +690,20 @@ class VehicleLoop:
         # A coordinator holding its share of a decision is not yet in the new mode as the fleet sees it:
         # B's characterisation, whose end every vehicle anticipates, starts with theirs.
         if not self._held:
-            events.extend(
-                self.avoid.events(
-                    mode,
-                    t_s,
-                    path_point_ne_m(self.path, sigma),
-                    path_heading_rad(self.path, sigma),
-                    now[1],
-                    2.0 * mission[1],
-                    now[0],
-                )
+            point = path_point_ne_m(self.path, sigma)
+            seen = self.avoid.events(
+                mode, t_s, point, path_heading_rad(self.path, sigma), now[1], 2.0 * mission[1], now[0]
             )
+            decided = [e for e in seen if e in _PASSAGE_DECISIONS]
+            if decided and self.log is not None:
+                # Each vehicle decides on its own map; when they differ, this line says why they parted.
+                self.log.log_event(
+                    t_s,
+                    LogLevel.INFO,
+                    f"passage decision {decided[0].name} from ({point[0]:.0f}, {point[1]:.0f}) m: "
+                    f"{self.avoid.decision_reason}",
+                )
+            events.extend(seen)
         if mode in _PATH_MODES and self.progress.sigma_m >= self.path.length_m - 1e-6 and self._arrived(t_s, est):
             events.append(MissionEvent.PATH_END)
         transmitted = self._surface_at is not None and t_s - self._surface_at >= self.setup.transmit_s
