@@ -145,18 +145,33 @@ def test_a_dvl_gated_out_for_the_lockout_re_anchors_the_current_it_reads(k: Mode
     assert abs(ekf.x[CE] - 0.8) < 0.1 and abs(ekf.x[CN]) < 0.1
 
 
-def test_gps_fixes_gated_out_for_the_lockout_re_anchor_the_position(k: ModelCoefficients) -> None:
-    ekf, clock = _ekf(k)
+def _fixes_60_m_east(ekf: NavigationEkf, clock: Clock, heading_too: bool) -> list[bool]:
     ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)
     ekf.process(DepthStateFrame(0.0, DepthState.SURFACED))
-    lat, lon, _ = pymap3d.ned2geodetic(0.0, 60.0, 0.0, *ORIGIN, 0.0)  # truly 60 m east of the estimate
+    lat, lon, _ = pymap3d.ned2geodetic(0.0, 60.0, 0.0, *ORIGIN, 0.0)
     used = []
-    for t in range(1, 8):
-        clock.t = float(t)
-        used.append(ekf.process(GpsFrame(float(t), lat, lon, 2.0)))
+    for i in range(1, 81):  # 8 s at the surface: AHRS at 10 Hz (or none), a fix a second
+        clock.t = 0.1 * i
+        if heading_too:
+            ekf.process(AhrsFrame(clock.t, 0.0, 0.0))
+        if i % 10 == 0:
+            used.append(ekf.process(GpsFrame(clock.t, lat, lon, 2.0)))
+    return used
+
+
+def test_gps_fixes_gated_out_for_the_lockout_re_anchor_a_filter_that_has_lost_its_way(k: ModelCoefficients) -> None:
+    ekf, clock = _ekf(k)
+    used = _fixes_60_m_east(ekf, clock, heading_too=False)  # no AHRS: DEGRADED, it knows it is lost
     assert used[:2] == [False, False] and used[-1]
     assert ekf.reanchored[Sensor.GPS] == 1
     assert abs(ekf.x[Y] - 60.0) < 3.0
+
+
+def test_a_healthy_filter_holds_out_against_fixes_that_all_jump(k: ModelCoefficients) -> None:
+    ekf, clock = _ekf(k)
+    used = _fixes_60_m_east(ekf, clock, heading_too=True)
+    assert not any(used) and ekf.reanchored[Sensor.GPS] == 0
+    assert abs(ekf.x[Y]) < 3.0
 
 
 @pytest.mark.parametrize(

@@ -100,9 +100,10 @@ class EkfConfig(Settings):
     model error of a plant whose coefficients differ from the filter's by
     10 % (tested).  ``gate_probability`` is the chi-square quantile of the
     innovation gate: 1 would admit everything, so it must be below 1.
-    ``lockout_s``: how long the AHRS, the DVL or the GPS may be gated out, every
-    frame of it, before the filter takes it that it is the one that has gone
-    wrong, and re-anchors what that sensor measures (:meth:`Ekf._reanchor`).
+    ``lockout_s``: how long the AHRS, the DVL or (while DEGRADED) the GPS may
+    be gated out, every frame of it, before the filter takes it that it is
+    the one that has gone wrong, and re-anchors what that sensor measures
+    (:meth:`NavigationEkf._reanchor`).
     """
 
     origin_lat_deg: Annotated[float, Field(ge=-90.0, le=90.0)]
@@ -441,7 +442,7 @@ class NavigationEkf:
         self.last_nis[sensor] = nis
         if not nis <= self._gate[len(z)]:
             since = self._gated_since.setdefault(sensor, t_s)
-            if sensor in _ANCHORS and t_s - since >= self.config.lockout_s:
+            if sensor in _ANCHORS and t_s - since >= self.config.lockout_s and self._may_reanchor(sensor):
                 return self._reanchor(sensor, t_s, z, R_, nis)
             return self._reject(sensor, "gate", t_s, nis)
         self._gated_since.pop(sensor, None)
@@ -450,6 +451,15 @@ class NavigationEkf:
         self.accepted[sensor] += 1
         self.last_seen[sensor] = t_s
         return True
+
+    def _may_reanchor(self, sensor: Sensor) -> bool:
+        """The AHRS and the DVL always; the GPS only while the filter knows it has lost its way (DEGRADED).
+
+        A filter at one with its heading and its way over ground is right to hold out against fixes that
+        all jump 50 m (fault gps-jump, the whole of a surfacing): that is a receiver's fault.  One that has
+        gone DEGRADED under water has nothing better than the fix.
+        """
+        return sensor is not Sensor.GPS or self.health() is Health.DEGRADED
 
     def _reanchor(
         self, sensor: Sensor, t_s: float, z: NDArray[np.float64], R_: NDArray[np.float64], nis: float
