@@ -87,3 +87,6 @@ class NeighbourPrediction:
     positions_ne_m: NDArray[np.float64]
     desired_offset_ne_m: tuple[float, float] | None = None
     reported_t_s: float | None = None
+    velocity_change_mps: float = 0.0
+    """How much its velocity over ground changed between its last two reports (m/s): one that was turning or
+    changing speed when last heard strays the further from its dead reckoning, and its tube widens faster."""

@@ -9,7 +9,7 @@ import pytest
 
 from autonomy.bench.tables import SMALL_SPEC_FILE
 from autonomy.control import ControlContext, ControlStatus, LegReference, MpcConfig, RasMpc, Relaxation
-from autonomy.control.cost import coast_distance_m, coast_tail_ne_m, required_separation_m
+from autonomy.control.cost import coast_distance_m, coast_tail_ne_m, manoeuvre_tube_m, required_separation_m
 from autonomy.control.mpc import (
     RECOVERY_TOLERANCE_M,
     STOP_NOW,
@@ -107,6 +107,17 @@ def test_a_candidate_without_a_finite_cost_is_never_chosen() -> None:
 def test_the_tube_round_a_neighbour_widens_with_its_reports_age() -> None:
     ages = np.array([[0.0, 10.0, 40.0]])
     assert required_separation_m(4.0, 0.05, ages).tolist() == [[4.0, 4.5, 6.0]]
+
+
+def test_the_tube_round_a_manoeuvring_neighbour_widens_faster_up_to_its_bounds() -> None:
+    ages = np.array([[0.0, 10.0, 40.0], [0.0, 10.0, 40.0]])
+    extra = manoeuvre_tube_m(np.array([0.4, 3.0]), ages, gain=0.5, max_mps=0.3, max_age_s=15.0)
+    np.testing.assert_allclose(extra, [[0.0, 2.0, 3.0], [0.0, 3.0, 4.5]])
+
+
+def test_a_steady_neighbour_gets_no_manoeuvre_widening() -> None:
+    extra = manoeuvre_tube_m(np.array([0.0]), np.array([[5.0, 30.0]]), gain=0.5, max_mps=0.3, max_age_s=15.0)
+    assert extra.tolist() == [[0.0, 0.0]]
 
 
 def test_a_stale_neighbour_rules_out_more_candidates_than_a_fresh_one(tables: LookupTables) -> None:

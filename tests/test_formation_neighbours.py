@@ -148,3 +148,19 @@ def test_a_neighbour_flying_its_slot_is_predicted_once() -> None:
         [report], 104.0, TAU, own_id=1, path=LINE, formation=formation, sigma_end_m=162.0, progress={2: progress}
     )
     assert len(preds) == 1
+
+
+def test_a_prediction_carries_how_much_the_neighbours_velocity_changed_between_its_last_two_reports() -> None:
+    before = NeighbourReport(2, 0.0, (0.0, 0.0), 0.0, 1.2)  # north at 1.2 m/s
+    turned = NeighbourReport(2, 14.0, (10.0, 5.0), math.pi / 2, 1.2)  # then east at 1.2 m/s
+    (pred,) = predict_neighbours([turned], 20.0, TAU, own_id=1, before={2: before})
+    assert pred.velocity_change_mps == pytest.approx(1.2 * math.sqrt(2.0))
+    (steady,) = predict_neighbours([turned], 20.0, TAU, own_id=1, before={2: turned})
+    assert steady.velocity_change_mps == 0.0
+
+
+def test_a_report_before_too_long_ago_tells_nothing_of_a_manoeuvre() -> None:
+    before = NeighbourReport(2, 0.0, (0.0, 0.0), 0.0, 1.2)
+    turned = NeighbourReport(2, 90.0, (10.0, 5.0), math.pi / 2, 1.2)
+    (pred,) = predict_neighbours([turned], 95.0, TAU, own_id=1, before={2: before}, max_age_s=60.0)
+    assert pred.velocity_change_mps == 0.0

@@ -56,7 +56,10 @@ class MpcConfig(Settings):
     lag_slack_m); d_s is stepped down through safety_scales to
     safety_floor_m, never below.  separation_min_m round a neighbour's
     predicted position, widened by separation_growth_mps per second of the
-    report's age (up to separation_growth_max_s of it), is never given up.  The safe stop prices each candidate
+    report's age (up to separation_growth_max_s of it), and further by
+    separation_manoeuvre_gain times the change of its velocity between its
+    last two reports (at most separation_manoeuvre_max_mps, for up to
+    separation_manoeuvre_max_s of age), is never given up.  The safe stop prices each candidate
     coasting on for safe_stop_tail_s after its horizon with the current.
     """
 
@@ -69,6 +72,9 @@ class MpcConfig(Settings):
     separation_min_m: Positive = 4.0
     separation_growth_mps: NonNegative = 0.03
     separation_growth_max_s: NonNegative = 60.0
+    separation_manoeuvre_gain: NonNegative = 0.5
+    separation_manoeuvre_max_mps: NonNegative = 0.3
+    separation_manoeuvre_max_s: NonNegative = 15.0
     separation_soft_m: Positive = 8.0
     separation_weight: NonNegative = 200.0
     cohesion_weight: NonNegative = 0.2

@@ -42,6 +42,7 @@ __all__ = [
     "leg_situation",
     "leg_terminal_cost",
     "loiter_terminal_cost",
+    "manoeuvre_tube_m",
     "near_field_weight",
     "neighbour_distances_m",
     "obstacle_clearance_m",
@@ -270,6 +271,25 @@ def required_separation_m(min_m: float, growth_mps: float, age_s: FloatArray) ->
     tube it is kept clear of widens at ``growth_mps`` (m of tube per s of age).
     """
     out: FloatArray = min_m + growth_mps * np.maximum(age_s, 0.0)
+    return out
+
+
+def manoeuvre_tube_m(
+    velocity_change_mps: FloatArray, age_s: FloatArray, gain: float, max_mps: float, max_age_s: float
+) -> FloatArray:
+    """(N, S) the tube's further widening round a neighbour that was manoeuvring when last heard (m).
+
+    min(gain dv_j, max_mps) min(age, max_age_s): dv_j (N,) the change of its
+    velocity over ground between its last two reports (m/s); age_s (N, S) as
+    :func:`required_separation_m`'s.  Dead reckoning holds a neighbour to the
+    velocity it last told, and one that was turning or slowing then goes on
+    doing so: in the closest approaches of the generated missions the
+    neighbour had turned or slowed since the report it was dead-reckoned
+    from.  A steady one (dv near 0) keeps the slow growth alone, so a column
+    flying a thin passage is not pushed onto its walls by its own tubes.
+    """
+    rate = np.minimum(gain * np.maximum(velocity_change_mps, 0.0), max_mps)
+    out: FloatArray = rate[:, None] * np.minimum(np.maximum(age_s, 0.0), max_age_s)
     return out
 
 

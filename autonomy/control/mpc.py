@@ -63,6 +63,7 @@ from autonomy.control.cost import (
     leg_situation,
     leg_terminal_cost,
     loiter_terminal_cost,
+    manoeuvre_tube_m,
     neighbour_distances_m,
     obstacle_clearance_m,
     obstacle_penalty,
@@ -391,10 +392,17 @@ def evaluate_candidates(
         separation = separation_penalty(
             sep, config.separation_min_m, config.separation_soft_m, config.separation_weight
         )
+        ages = _report_ages_s(context, times)
         required = required_separation_m(
             config.separation_min_m,
             config.separation_growth_mps,
-            np.minimum(_report_ages_s(context, times), config.separation_growth_max_s),
+            np.minimum(ages, config.separation_growth_max_s),
+        ) + manoeuvre_tube_m(
+            np.array([n.velocity_change_mps for n in context.neighbours]),
+            ages,
+            config.separation_manoeuvre_gain,
+            config.separation_manoeuvre_max_mps,
+            config.separation_manoeuvre_max_s,
         )
         sep_margin = separation_margin_m(distances, required)
         sep_hull = sep - config.separation_min_m

@@ -42,6 +42,13 @@ this vehicle cannot tell which the neighbour is doing, and either is a way
 it may come.  Putting G_j in D_j's place instead (a first try) halved the
 offline prediction error but lost the neighbour that had left its slot to
 go round a rock, and paper-fig6 went from 8 to 5 of seeds 1-10.
+
+How it was manoeuvring.  A neighbour heard turning or slowing goes on doing
+so, away from the dead reckoning; one flying steady stays on it.  So each
+prediction carries |v_j(t_j) - v_j(t_j-1)|, the change of its velocity
+between its last two reports, and the controller widens the tube round D_j
+the faster for it (autonomy.control.cost.manoeuvre_tube_m).  G_j keeps the
+slow growth alone: a manoeuvre to its slot is what G_j predicts.
 """
 
 from __future__ import annotations
@@ -67,6 +74,7 @@ __all__ = [
     "latest_reports",
     "predict_neighbours",
     "toward_slot_ne_m",
+    "velocity_change_mps",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -135,6 +143,13 @@ def toward_slot_ne_m(
     return out
 
 
+def velocity_change_mps(before: NeighbourReport, after: NeighbourReport) -> float:
+    """|v(after) - v(before)| (m/s): how much a neighbour's velocity (its speed along its heading) changed."""
+    dn = after.speed_mps * math.cos(after.heading_rad) - before.speed_mps * math.cos(before.heading_rad)
+    de = after.speed_mps * math.sin(after.heading_rad) - before.speed_mps * math.sin(before.heading_rad)
+    return math.hypot(dn, de)
+
+
 def latest_reports(reports: Iterable[NeighbourReport]) -> tuple[NeighbourReport, ...]:
     """The newest report of each vehicle, by ascending id."""
     newest: dict[int, NeighbourReport] = {}
@@ -178,6 +193,7 @@ def predict_neighbours(
     frame: OffsetFrame = OffsetFrame.ALONG_PATH,
     progress: Mapping[int, ProgressState] | None = None,
     shift: Callable[[float], float] | None = None,
+    before: Mapping[int, NeighbourReport] | None = None,
 ) -> tuple[NeighbourPrediction, ...]:
     """The controller's ``ControlContext.neighbours``: a prediction per neighbour heard within ``max_age_s``, or two.
 
@@ -191,7 +207,11 @@ def predict_neighbours(
     its report) and ``path`` and ``formation``, a neighbour whose way to its
     slot strays from its dead reckoning gets a second, separation-only
     prediction there (:func:`toward_slot_ne_m`; ``shift``: the slots' shift
-    round the obstacles, as :func:`slot_reference` takes it).
+    round the obstacles, as :func:`slot_reference` takes it).  With ``before``
+    (each neighbour's report before its latest), each prediction carries how
+    much the neighbour's velocity changed between the two
+    (:func:`velocity_change_mps`; 0 where they are more than ``max_age_s``
+    apart), which widens its tube (autonomy.control.cost.manoeuvre_tube_m).
     """
     tau = np.atleast_1d(np.asarray(sample_times_s, dtype=np.float64))
     if tau.ndim != 1 or tau.size == 0 or not np.isfinite(tau).all():
@@ -221,7 +241,14 @@ def predict_neighbours(
             and formation.index_of(r.vehicle_id) is not None
             else None
         )
-        out.append(NeighbourPrediction(r.vehicle_id, t0_s, positions, offset, reported_t_s=r.t_s))
+        previous = None if before is None else before.get(r.vehicle_id)
+        change = (
+            velocity_change_mps(previous, r)
+            if previous is not None and previous.is_finite() and 0.0 < r.t_s - previous.t_s <= max_age_s
+            else 0.0
+        )
+        out.append(NeighbourPrediction(r.vehicle_id, t0_s, positions, offset, r.t_s, change))
         if slotted is not None:
-            out.append(NeighbourPrediction(r.vehicle_id, t0_s, slotted, None, reported_t_s=r.t_s))
+            # G_j is the way a manoeuvre to its slot takes it: its tube keeps the slow growth alone.
+            out.append(NeighbourPrediction(r.vehicle_id, t0_s, slotted, None, r.t_s))
     return tuple(out)

@@ -324,6 +324,8 @@ class VehicleLoop:
         # Each neighbour's progress report before its last: how fast its virtual point runs.
         self._progress_before: dict[int, ProgressReport] = {}
         self._neighbour_reports: dict[int, NeighbourReport] = {}
+        self._neighbour_before: dict[int, NeighbourReport] = {}
+        """Each neighbour's report before its latest: how it was manoeuvring when last heard."""
         self._contacts: dict[int, ContactTrack] = {}  # each hull the range finder tracks, by track number
         self._next_contact = 1
         self._sweep_max_rad = 0.0  # the widest bearing off the bow a range frame has come from (rad)
@@ -590,6 +592,8 @@ class VehicleLoop:
                     # Aborted or failed: out of the formation, and its progress no longer pulls the fleet's.
                     self._faulted.add(src)
                     self._progress_reports.pop(src, None)
+                if src in self._neighbour_reports:
+                    self._neighbour_before[src] = self._neighbour_reports[src]
                 self._neighbour_reports[src] = report
             elif isinstance(msg, ModeMessage):
                 self.mission = on_heard(self.mission, src, t_s)
@@ -1125,6 +1129,7 @@ class VehicleLoop:
                 # surfacing is not where a vehicle flies.
                 progress=self._neighbour_progress() if mode in _PATH_MODES else None,
                 shift=None if shift is None else shift.at,
+                before=self._neighbour_before,
             )
             neighbours += contact_predictions(self._contacts, t_s, tables.sample_times_s)
             return ControlContext(self.avoid.obstacles, neighbours, self.avoid.field(est, leg, t_s))
