@@ -592,8 +592,9 @@ class VehicleLoop:
                     # Aborted or failed: out of the formation, and its progress no longer pulls the fleet's.
                     self._faulted.add(src)
                     self._progress_reports.pop(src, None)
-                if src in self._neighbour_reports:
-                    self._neighbour_before[src] = self._neighbour_reports[src]
+                held = self._neighbour_reports.get(src)
+                if held is not None and report.t_s > held.t_s:  # a repeat or a late frame tells no manoeuvre
+                    self._neighbour_before[src] = held
                 self._neighbour_reports[src] = report
             elif isinstance(msg, ModeMessage):
                 self.mission = on_heard(self.mission, src, t_s)
