@@ -102,3 +102,21 @@ def test_an_invalid_scenario_is_refused_naming_the_key(tmp_path: Path, capsys: p
     bad.write_text((ROOT / "config" / "scenarios" / "survey-line.toml").read_text() + "\n[wind]\nspeed = 1\n")
     assert main(["sim", str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     assert "[wind] unknown key" in capsys.readouterr().err
+
+
+def test_an_estimator_put_back_on_its_sensors_says_so_in_the_flight_log(tmp_path: Path) -> None:
+    # gen-rock_field-16-short: vehicle 2, launched at rest in a 0.29 m/s current, takes the current for its
+    # own way backwards and its DVL is gated out until the filter re-anchors the current to it (at 20 s).
+    generated = tmp_path / "g16.toml"
+    assert (
+        main(["scenario", "generate", "--seed", "16", "--kind", "rock_field", "--short", "--out", str(generated)]) == 0
+    )
+    text = generated.read_text()
+    assert "duration_s = 670.0" in text
+    scenario = tmp_path / "first-40-s.toml"
+    scenario.write_text(text.replace("duration_s = 670.0", "duration_s = 40.0"))
+    out = tmp_path / "out"
+    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 0
+    lines = [m.payload["message"] for m in read_log(out / "vehicle-2.mcap", ["/log"])]
+    lines = [line for line in lines if "re-anchored" in line]
+    assert lines and "dvl" in lines[0]

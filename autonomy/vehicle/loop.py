@@ -475,9 +475,19 @@ class VehicleLoop:
     # ------------------------------------------------------------ 1: frames
 
     def _take_frames(self, frames: Sequence[SensorFrame]) -> Estimate:
+        before = sum(self.ekf.reanchored.values())
         est = take_frames(self.ekf, frames, self._on_frame)
         if self.log is not None:
             self.log.log_frames(frames)
+            if sum(self.ekf.reanchored.values()) > before:
+                # The filter had left its sensors: an operator should know it was put back, and on what.
+                told = ", ".join(f"{sensor} {n}" for sensor, n in sorted(self.ekf.reanchored.items()))
+                self.log.log_event(
+                    self._t,
+                    LogLevel.WARNING,
+                    f"estimator re-anchored: a sensor gated out for {self.ekf.config.lockout_s:g} s on end "
+                    f"(re-anchors so far: {told})",
+                )
         return est
 
     def _on_frame(self, frame: SensorFrame) -> None:
