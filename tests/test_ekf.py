@@ -129,6 +129,16 @@ def test_an_ahrs_gated_out_for_the_lockout_re_anchors_the_heading(k: ModelCoeffi
     assert any(r.get("event") == "reanchored" and r.get("sensor") == "ahrs" for r in log)
 
 
+def test_two_gated_frames_either_side_of_a_silence_are_no_lockout(k: ModelCoefficients) -> None:
+    ekf, clock = _ekf(k)
+    ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)
+    clock.t = 0.1
+    assert not ekf.process(AhrsFrame(0.1, 0.6, 0.0))
+    clock.t = 5.0  # no AHRS frame for 4.9 s, then one more outlier
+    assert not ekf.process(AhrsFrame(5.0, 0.6, 0.0))
+    assert ekf.reanchored[Sensor.AHRS] == 0 and abs(ekf.x[PSI]) < 0.1
+
+
 def test_a_dvl_gated_out_for_the_lockout_re_anchors_the_current_it_reads(k: ModelCoefficients) -> None:
     ekf, clock = _ekf(k)
     ekf.initialise(0.0, 0.0, 0.0, 0.0, 0.0)  # at rest, heading north

@@ -103,7 +103,9 @@ class EkfConfig(Settings):
     ``lockout_s``: how long the AHRS, the DVL or (while DEGRADED) the GPS may
     be gated out, every frame of it, before the filter takes it that it is
     the one that has gone wrong, and re-anchors what that sensor measures
-    (:meth:`NavigationEkf._reanchor`).
+    (:meth:`NavigationEkf._reanchor`); a silence of the sensor longer than
+    half of it breaks the run (two outliers either side of a dropout are not
+    a sensor the filter has left).
     """
 
     origin_lat_deg: Annotated[float, Field(ge=-90.0, le=90.0)]
@@ -230,7 +232,7 @@ class NavigationEkf:
         self.last_seen: dict[Sensor, float] = {}
         self._last_heading: float | None = None
         self.last_nis: dict[Sensor, float] = {}
-        self._gated_since: dict[Sensor, float] = {}
+        self._gated: dict[Sensor, tuple[float, float]] = {}  # the run of gated frames: (first, last) t_s
         self.reanchored: Counter[Sensor] = Counter()
         # derived from x and P, refreshed by _set (filterpy's initial P until the first one)
         self._P_is_pd = True
@@ -298,6 +300,7 @@ class NavigationEkf:
         self.failed = False
         self.initialised = True
         self.t_s = t_s
+        self._gated.clear()  # a run of rejections by the filter that was is no evidence against this one
         self._set(x, np.diag(std**2))
         self._emit({"event": "initialised", "t_s": t_s})
 
@@ -386,9 +389,7 @@ class NavigationEkf:
                 return self._reject(Sensor.GPS, "future", frame.t_s)
             heading = self._last_heading if self._last_heading is not None else 0.0
             self.initialise(frame.t_s, float(n), float(e), heading, position_std_m=frame.horizontal_std_m)
-            self.accepted[Sensor.GPS] += 1
-            self.last_seen[Sensor.GPS] = frame.t_s
-            return True
+            return self._took(Sensor.GPS, frame.t_s)
         std = max(frame.horizontal_std_m, self.config.gps_std_m)
         return self._measure(
             Sensor.GPS, frame.t_s, np.array([float(n), float(e)]), position_h, position_H, np.diag([std**2] * 2)
@@ -441,16 +442,27 @@ class NavigationEkf:
         nis = float(y @ S_inv_y)
         self.last_nis[sensor] = nis
         if not nis <= self._gate[len(z)]:
-            since = self._gated_since.setdefault(sensor, t_s)
-            if sensor in _ANCHORS and t_s - since >= self.config.lockout_s and self._may_reanchor(sensor):
+            if self._gated_out_s(sensor, t_s) >= self.config.lockout_s and self._may_reanchor(sensor):
                 return self._reanchor(sensor, t_s, z, R_, nis)
             return self._reject(sensor, "gate", t_s, nis)
-        self._gated_since.pop(sensor, None)
         x_post, P_post = _kalman_update(self._ekf.x, P, H, y.reshape(-1, 1), R_)
         self._set(x_post.ravel(), P_post)
+        return self._took(sensor, t_s)
+
+    def _took(self, sensor: Sensor, t_s: float) -> bool:
+        """A frame of ``sensor`` used: counted, its time the sensor's last, any run of its rejections ended."""
         self.accepted[sensor] += 1
         self.last_seen[sensor] = t_s
+        self._gated.pop(sensor, None)
         return True
+
+    def _gated_out_s(self, sensor: Sensor, t_s: float) -> float:
+        """How long (s) ``sensor`` has been gated out, this frame included, with no silence over half the lockout."""
+        first, last = self._gated.get(sensor, (t_s, t_s))
+        if t_s - last > 0.5 * self.config.lockout_s:
+            first = t_s
+        self._gated[sensor] = (first, t_s)
+        return t_s - first if sensor in _ANCHORS else 0.0
 
     def _may_reanchor(self, sensor: Sensor) -> bool:
         """The AHRS and the DVL always; the GPS only while the filter knows it has lost its way (DEGRADED).
@@ -492,12 +504,9 @@ class NavigationEkf:
             P[state, :], P[:, state] = 0.0, 0.0
             P[state, state] = variance
         self._set(x, P)
-        self._gated_since.pop(sensor, None)
         self.reanchored[sensor] += 1
-        self.accepted[sensor] += 1
-        self.last_seen[sensor] = t_s
         self._emit({"event": "reanchored", "sensor": str(sensor), "t_s": t_s, "nis": nis})
-        return True
+        return self._took(sensor, t_s)
 
     # ---------------------------------------------------------------- outputs
 
