@@ -223,11 +223,16 @@ class Avoidance:
                     return True
         return False
 
+    @property
+    def _passage_reach_m(self) -> float:
+        """How far ahead of the virtual point passages are looked for: twice the range finder's range."""
+        return self.config.range_m * 2.0
+
     def _passages(
         self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float
     ) -> tuple[Passage, ...]:
         cfg = self.config
-        ahead = cfg.range_m * 2.0
+        ahead = self._passage_reach_m
         end = (point_ne_m[0] + ahead * math.cos(heading_rad), point_ne_m[1] + ahead * math.sin(heading_rad))
         return passages_along(
             point_ne_m,
@@ -245,7 +250,7 @@ class Avoidance:
     def _decide(self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float) -> MissionEvent:
         passages = self._passages(point_ne_m, heading_rad, mission_width_m)
         self._decided.update(r.obstacle_id for r in self.map.records())
-        self.decision_reason = describe_passages(passages, self.config.range_m * 2.0)
+        self.decision_reason = describe_passages(passages, self._passage_reach_m)
         thin = self._thin_ahead(passages)
         if thin is not None:
             self._thin = thin
