@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from autonomy.bench.tables import SMALL_SPEC_FILE
 from autonomy.control import ControlContext, ControlStatus, LegReference, MpcConfig, RasMpc, Relaxation
-from autonomy.control.cost import closest_approach_m, coast_distance_m, coast_tail_ne_m, required_separation_m
+from autonomy.control.cost import coast_distance_m, coast_tail_ne_m, required_separation_m
 from autonomy.control.mpc import (
     RECOVERY_TOLERANCE_M,
     STOP_NOW,
@@ -98,49 +97,6 @@ def test_the_separation_tube_is_never_given_up() -> None:
     r = relax(_constraints([5.0, 5.0, 1.6, 1.6], separation=[-0.1, -2.0, 0.5, -0.1]), ALL)
     assert r.relaxation is Relaxation.SAFETY_MARGIN and r.feasible.tolist() == [False, False, True, False]
     assert relax(_constraints([5.0] * 4, separation=[-0.1] * 4), ALL).relaxation is Relaxation.SAFE_STOP
-
-
-def test_two_movers_closest_approach_is_where_they_pass_within_the_look_ahead() -> None:
-    mover = np.array([[0.0], [0.0]]), np.array([[2.0], [0.0]])  # north at 2 m/s
-    oncoming = np.array([[20.0, 3.0]]), np.array([[-2.0, 0.0]])  # 20 m ahead, 3 m to the east, closing
-    assert closest_approach_m(*mover, *oncoming, 10.0)[0] == pytest.approx(3.0)
-    assert closest_approach_m(*mover, *oncoming, 2.0)[0] == pytest.approx(math.hypot(12.0, 3.0))
-    assert closest_approach_m(*mover, np.empty((0, 2)), np.empty((0, 2)), 10.0)[0] == math.inf
-
-
-def test_of_the_candidates_that_keep_every_constraint_only_those_with_a_clear_way_ahead_are_taken() -> None:
-    c = replace(_constraints([5.0] * 4), way_ahead_m=np.array([-3.0, 0.5, 2.0, -0.1]))
-    r = relax(c, ALL)
-    assert r.relaxation is Relaxation.NONE and r.feasible.tolist() == [False, True, True, False]
-
-
-def test_a_way_ahead_that_no_candidate_keeps_is_no_safe_stop_but_the_least_closing() -> None:
-    c = replace(_constraints([5.0] * 4), way_ahead_m=np.array([-3.0, -1.0, -2.0, -1.1]))
-    r = relax(c, ALL)
-    assert r.relaxation is Relaxation.NONE and r.feasible.tolist() == [False, True, False, True]
-
-
-def test_the_way_ahead_rules_out_ending_pointed_at_an_oncoming_neighbour(tables: LookupTables) -> None:
-    est = _est(x=0.0, y=0.0)
-    oncoming = np.array([[20.0 - 1.5 * t, 0.0] for t in tables.sample_times_s])  # dead ahead, head on
-    context = ControlContext(neighbours=(NeighbourPrediction(2, 0.0, oncoming, reported_t_s=0.0),))
-    costs = evaluate_candidates(tables, est, LEG, MpcConfig(), (0.0, 0.0), context)
-    ahead = costs.constraints.way_ahead_m
-    assert ahead is not None
-    turned = np.abs(costs.cloud.pose[-1, 2, :])  # (K,) heading change by the horizon's end
-    assert ahead[turned.argmin()] < 0.0 < ahead.max()
-    assert turned[ahead >= 0.0].min() > turned.min()
-    off = evaluate_candidates(tables, est, LEG, MpcConfig(separation_lookahead_s=0.0), (0.0, 0.0), context)
-    assert off.constraints.way_ahead_m is None
-
-
-def test_inside_a_tube_only_the_ways_that_end_no_deeper_than_now_are_kept() -> None:
-    c = replace(
-        _constraints([5.0] * 4, separation=[-1.1, -1.1, -1.3, -1.0]),
-        separation_now_m=-1.0,
-        separation_end_m=np.array([-0.5, -1.05, -0.2, -1.0]),
-    )
-    assert relax(c, ALL).feasible.tolist() == [True, False, False, True]
 
 
 def test_a_candidate_without_a_finite_cost_is_never_chosen() -> None:

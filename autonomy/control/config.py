@@ -56,10 +56,7 @@ class MpcConfig(Settings):
     lag_slack_m); d_s is stepped down through safety_scales to
     safety_floor_m, never below.  separation_min_m round a neighbour's
     predicted position, widened by separation_growth_mps per second of the
-    report's age (up to separation_growth_max_s of it), is never given up; past the horizon, for
-    separation_lookahead_s, of the candidates that keep it those are taken whose end velocity, run on,
-    keeps separation_min_m from the neighbours' run on (or, when none does, come nearest to it: the
-    way ahead is a preference among the feasible, never a cause of infeasibility).  The safe stop prices each candidate
+    report's age (up to separation_growth_max_s of it), is never given up.  The safe stop prices each candidate
     coasting on for safe_stop_tail_s after its horizon with the current.
     """
 
@@ -93,8 +90,6 @@ class MpcConfig(Settings):
     )  # a TOML array: a list that becomes the tuple
     safety_floor_m: NonNegative = 1.5
     safe_stop_tail_s: Positive = 30.0
-    separation_lookahead_s: NonNegative = 6.0
-    """How far past the horizon (s) each candidate's end velocity is run on against the neighbours' (0: off)."""
 
     @model_validator(mode="after")
     def _separation_order(self) -> MpcConfig:

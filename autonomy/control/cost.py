@@ -31,7 +31,6 @@ from bridge.angles import wrap_pi
 __all__ = [
     "LegSituation",
     "circles_ne_m",
-    "closest_approach_m",
     "coast_distance_m",
     "coast_tail_ne_m",
     "cohesion_penalty",
@@ -328,31 +327,6 @@ def coast_tail_ne_m(
     out = np.empty((t.shape[0], 2, end_ne_m.shape[1]))
     out[:, 0, :] = end_ne_m[0][None] + d * np.cos(end_heading_rad)[None] + current_ne_mps[0] * t
     out[:, 1, :] = end_ne_m[1][None] + d * np.sin(end_heading_rad)[None] + current_ne_mps[1] * t
-    return out
-
-
-def closest_approach_m(
-    start_ne_m: FloatArray,
-    velocity_ne_mps: FloatArray,
-    others_ne_m: FloatArray,
-    others_velocity_ne_mps: FloatArray,
-    duration_s: float,
-) -> FloatArray:
-    """(K,) the least distance (m) over [0, duration_s] between K movers and N others, all at constant velocity.
-
-    start_ne_m, velocity_ne_mps: (2, K); others_ne_m, others_velocity_ne_mps:
-    (N, 2).  The closest point of approach of each pair, r + w t* with r and
-    w the relative position and velocity and t* = -r.w / |w|^2 clipped to
-    the interval (what a COLREGS watch computes as CPA); inf with no others.
-    """
-    if others_ne_m.shape[0] == 0:
-        return np.full(start_ne_m.shape[1], np.inf)
-    r = start_ne_m[None] - others_ne_m[:, :, None]  # (N, 2, K)
-    w = velocity_ne_mps[None] - others_velocity_ne_mps[:, :, None]
-    ww = (w * w).sum(axis=1)
-    t = np.clip(-(r * w).sum(axis=1) / np.where(ww > 0.0, ww, 1.0), 0.0, duration_s)  # (N, K)
-    gap = r + w * t[:, None, :]
-    out: FloatArray = np.sqrt((gap * gap).sum(axis=1)).min(axis=0)
     return out
 
 

@@ -53,7 +53,6 @@ from autonomy.control.config import DEFAULT_SETTINGS, MpcConfig
 from autonomy.control.cost import (
     LegSituation,
     circles_ne_m,
-    closest_approach_m,
     coast_tail_ne_m,
     cohesion_penalty,
     command_change_penalty,
@@ -177,19 +176,11 @@ class Constraints:
     candidate that gets no deeper than now (separation_now_m, the tube
     margin at the start; clearance_now_m (M,), each obstacle's clearance at
     the start), within RECOVERY_TOLERANCE_M, keeps them: the way out is
-    feasible, the way further in is not.  Inside a tube the way out must
-    also end the horizon no deeper than now (separation_end_m (K,), the
-    tube margin at the last sample): the tolerance alone, given afresh at
-    every re-plan, let a vehicle creep into a neighbour at 0.5 m/s, "ok" all
-    the way (gen-blocked_gap-129-short: 4.6 m to 1.3 m in 8 s, behind one in a
-    safe stop that it saw on its range finder).  separation_hull_m (K,): distance
+    feasible, the way further in is not.  separation_hull_m (K,): distance
     minus separation_min_m itself, no widening, what a safe stop is priced on;
     neighbours_ne_m (N, S, 2), the predictions it was measured to (N = 0:
     none), and separation_min_m, for pricing the stop that is no candidate:
-    the propeller stopped now (:func:`stop_now_margins_m`).  way_ahead_m
-    (K,): past the horizon, the closest approach of the candidate's end
-    velocity run on to each neighbour's run on, minus separation_min_m
-    (:meth:`keeps_way_ahead`).
+    the propeller stopped now (:func:`stop_now_margins_m`).
     """
 
     clearance_m: NDArray[np.float64]
@@ -204,10 +195,8 @@ class Constraints:
     separation_now_m: float = math.inf
     clearance_now_m: NDArray[np.float64] | None = None  # None: the start is taken to be clear
     separation_hull_m: NDArray[np.float64] | None = None  # None: the tube margin
-    separation_end_m: NDArray[np.float64] | None = None  # None: not asked to open
     neighbours_ne_m: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 0, 2)))
     separation_min_m: float = 0.0
-    way_ahead_m: NDArray[np.float64] | None = None  # None: no look-ahead (alone, or off)
 
     def required_m(self, scale: float) -> NDArray[np.float64]:
         """(M,) the clearance kept from each obstacle at ``scale`` of its d_s: min(d_s, max(floor, scale d_s))."""
@@ -225,31 +214,11 @@ class Constraints:
         """(K,) what is never given up: every neighbour's tube and every obstacle's floor, or no deeper than now."""
         sep_limit = min(0.0, self.separation_now_m - RECOVERY_TOLERANCE_M)
         out: NDArray[np.bool_] = self.separation_margin_m >= sep_limit
-        if self.separation_now_m < 0.0 and self.separation_end_m is not None:
-            out &= self.separation_end_m >= self.separation_now_m
         if self.safety_m.size:
             floor = self.required_m(0.0)
             if self.clearance_now_m is not None:
                 floor = np.minimum(floor, self.clearance_now_m - RECOVERY_TOLERANCE_M)
             out &= np.all(self.clearance_m >= floor[:, None], axis=0)
-        return out
-
-    def keeps_way_ahead(self, candidates: NDArray[np.bool_]) -> NDArray[np.bool_]:
-        """(K,) of ``candidates``, those whose way ahead keeps separation_min_m, or comes as near it as any.
-
-        The horizon is 4 s, and two vehicles closing at 4 m/s meet 16 m on: a
-        candidate clear to its end may leave the vehicle pointed at a
-        neighbour at speed, and the lookups after it, each clear for 4 s,
-        then turn too late, at 6 m full-rudder radius (gen-blocked_gap-157:
-        head on, both saw each other at 28 m, 0.19 m).  So the end's heading
-        and speed count, run on.  Only a preference among what keeps every
-        hard constraint: a vehicle already set to close (a neighbour's late
-        report) takes the way that closes least, never a safe stop for it.
-        """
-        if self.way_ahead_m is None or not candidates.any():
-            return candidates
-        best = float(self.way_ahead_m[candidates].max())
-        out: NDArray[np.bool_] = candidates & (self.way_ahead_m >= min(0.0, best - RECOVERY_TOLERANCE_M))
         return out
 
     @property
@@ -405,8 +374,6 @@ def evaluate_candidates(
     clearance, safety, centers, radii = np.empty((0, K)), np.empty(0), np.empty((0, 2)), np.empty(0)
     sep_margin, cohesion_ok = np.full(K, np.inf), everywhere
     sep_hull, sep_now, clearance_now = sep_margin, math.inf, None
-    way_ahead: NDArray[np.float64] | None = None
-    sep_end: NDArray[np.float64] | None = None
     nb = np.empty((0, times.size, 2))
     reach = tables.max_reach_m + config.obstacle_margin_m
     near = _near_obstacles(context.obstacles, est, reach, current_ne_mps, tables.horizon_s)
@@ -431,9 +398,6 @@ def evaluate_candidates(
         )
         sep_margin = separation_margin_m(distances, required)
         sep_hull = sep - config.separation_min_m
-        sep_end = (distances[:, -1, :] - required[:, -1, None]).min(axis=0)
-        if config.separation_lookahead_s > 0.0 and times.size >= 2:
-            way_ahead = _way_ahead_m(cloud, est, costs_path[-1], nb, times, current_ne_mps, config)
         here = np.hypot(nb[:, 0, 0] - est.x_m, nb[:, 0, 1] - est.y_m)  # (N,) now to each first prediction
         sep_now = float((here - required[:, 0]).min())
         with_offset = [n for n in context.neighbours if n.desired_offset_ne_m is not None]
@@ -466,10 +430,8 @@ def evaluate_candidates(
             separation_now_m=sep_now,
             clearance_now_m=clearance_now,
             separation_hull_m=sep_hull,
-            separation_end_m=sep_end,
             neighbours_ne_m=nb,
             separation_min_m=config.separation_min_m,
-            way_ahead_m=way_ahead,
         ),
         cloud=cloud,
         start=est,
@@ -478,28 +440,6 @@ def evaluate_candidates(
         using_field=using_field,
         speed=blend,
     )
-
-
-def _way_ahead_m(
-    cloud: BodyCloud,
-    est: Estimate,
-    end_ne_m: NDArray[np.float64],
-    neighbours_ne_m: NDArray[np.float64],
-    times_s: NDArray[np.float64],
-    current_ne_mps: tuple[float, float],
-    config: MpcConfig,
-) -> NDArray[np.float64]:
-    """(K,) :attr:`Constraints.way_ahead_m`: each candidate's end (2, K) run on at its end velocity over
-    ground for separation_lookahead_s, against each neighbour's prediction (N, S, 2) run on at the
-    velocity of its last two samples; their closest approach minus separation_min_m (m)."""
-    psi = est.psi_rad + cloud.pose[-1, 2, :]
-    u, v = cloud.velocity[0], cloud.velocity[1]  # body: forward, to starboard
-    velocity = np.stack([u * np.cos(psi) - v * np.sin(psi), u * np.sin(psi) + v * np.cos(psi)])
-    velocity += np.asarray(current_ne_mps, dtype=np.float64)[:, None]
-    theirs = (neighbours_ne_m[:, -1] - neighbours_ne_m[:, -2]) / float(times_s[-1] - times_s[-2])  # (N, 2)
-    cpa = closest_approach_m(end_ne_m, velocity, neighbours_ne_m[:, -1], theirs, config.separation_lookahead_s)
-    out: NDArray[np.float64] = cpa - config.separation_min_m
-    return out
 
 
 def _rudder_span(tables: LookupTables) -> float:
@@ -579,12 +519,11 @@ def relax(constraints: Constraints, usable: NDArray[np.bool_]) -> Relaxed:
 
     usable (K,): candidates with a finite cost.  Each level keeps given up
     what the levels before it gave up.  The hard constraints (the separation
-    tubes, the obstacles' floor) hold at every level, and of what they leave
-    only the best way ahead (:meth:`Constraints.keeps_way_ahead`); when even
-    they leave nothing, the result is SAFE_STOP.
+    tubes, the obstacles' floor) hold at every level; when even they leave
+    nothing, the result is SAFE_STOP.
     """
     c = constraints
-    hard = c.keeps_way_ahead(usable & c.hard())
+    hard = usable & c.hard()
     full = hard & c.keeps_obstacles(1.0)
     for relaxation, mask in (
         (Relaxation.NONE, full & c.cohesion_ok & c.lag_ok),
