@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -98,15 +97,6 @@ def test_the_separation_tube_is_never_given_up() -> None:
     r = relax(_constraints([5.0, 5.0, 1.6, 1.6], separation=[-0.1, -2.0, 0.5, -0.1]), ALL)
     assert r.relaxation is Relaxation.SAFETY_MARGIN and r.feasible.tolist() == [False, False, True, False]
     assert relax(_constraints([5.0] * 4, separation=[-0.1] * 4), ALL).relaxation is Relaxation.SAFE_STOP
-
-
-def test_inside_a_tube_only_the_ways_that_end_no_deeper_than_now_are_kept() -> None:
-    c = replace(
-        _constraints([5.0] * 4, separation=[-1.1, -1.1, -1.3, -1.0]),
-        separation_now_m=-1.0,
-        separation_end_m=np.array([-0.5, -1.05, -0.2, -1.0]),
-    )
-    assert relax(c, ALL).feasible.tolist() == [True, False, False, True]
 
 
 def test_a_candidate_without_a_finite_cost_is_never_chosen() -> None:

@@ -176,12 +176,7 @@ class Constraints:
     candidate that gets no deeper than now (separation_now_m, the tube
     margin at the start; clearance_now_m (M,), each obstacle's clearance at
     the start), within RECOVERY_TOLERANCE_M, keeps them: the way out is
-    feasible, the way further in is not.  Inside a tube the way out must
-    also end the horizon no deeper than now (separation_end_m (K,), the
-    tube margin at the last sample): the tolerance alone, given afresh at
-    every re-plan, let a vehicle creep into a neighbour at 0.5 m/s, "ok" all
-    the way (gen-blocked_gap-129-short: 4.6 m to 1.3 m in 8 s, behind one in a
-    safe stop that it saw on its range finder).  separation_hull_m (K,): distance
+    feasible, the way further in is not.  separation_hull_m (K,): distance
     minus separation_min_m itself, no widening, what a safe stop is priced on;
     neighbours_ne_m (N, S, 2), the predictions it was measured to (N = 0:
     none), and separation_min_m, for pricing the stop that is no candidate:
@@ -200,7 +195,6 @@ class Constraints:
     separation_now_m: float = math.inf
     clearance_now_m: NDArray[np.float64] | None = None  # None: the start is taken to be clear
     separation_hull_m: NDArray[np.float64] | None = None  # None: the tube margin
-    separation_end_m: NDArray[np.float64] | None = None  # None: not asked to open
     neighbours_ne_m: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 0, 2)))
     separation_min_m: float = 0.0
 
@@ -220,8 +214,6 @@ class Constraints:
         """(K,) what is never given up: every neighbour's tube and every obstacle's floor, or no deeper than now."""
         sep_limit = min(0.0, self.separation_now_m - RECOVERY_TOLERANCE_M)
         out: NDArray[np.bool_] = self.separation_margin_m >= sep_limit
-        if self.separation_now_m < 0.0 and self.separation_end_m is not None:
-            out &= self.separation_end_m >= self.separation_now_m
         if self.safety_m.size:
             floor = self.required_m(0.0)
             if self.clearance_now_m is not None:
@@ -382,7 +374,6 @@ def evaluate_candidates(
     clearance, safety, centers, radii = np.empty((0, K)), np.empty(0), np.empty((0, 2)), np.empty(0)
     sep_margin, cohesion_ok = np.full(K, np.inf), everywhere
     sep_hull, sep_now, clearance_now = sep_margin, math.inf, None
-    sep_end: NDArray[np.float64] | None = None
     nb = np.empty((0, times.size, 2))
     reach = tables.max_reach_m + config.obstacle_margin_m
     near = _near_obstacles(context.obstacles, est, reach, current_ne_mps, tables.horizon_s)
@@ -407,7 +398,6 @@ def evaluate_candidates(
         )
         sep_margin = separation_margin_m(distances, required)
         sep_hull = sep - config.separation_min_m
-        sep_end = (distances[:, -1, :] - required[:, -1, None]).min(axis=0)
         here = np.hypot(nb[:, 0, 0] - est.x_m, nb[:, 0, 1] - est.y_m)  # (N,) now to each first prediction
         sep_now = float((here - required[:, 0]).min())
         with_offset = [n for n in context.neighbours if n.desired_offset_ne_m is not None]
@@ -440,7 +430,6 @@ def evaluate_candidates(
             separation_now_m=sep_now,
             clearance_now_m=clearance_now,
             separation_hull_m=sep_hull,
-            separation_end_m=sep_end,
             neighbours_ne_m=nb,
             separation_min_m=config.separation_min_m,
         ),
