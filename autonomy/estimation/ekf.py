@@ -462,16 +462,17 @@ class NavigationEkf:
         if t_s - last > 0.5 * self.config.lockout_s:
             first = t_s
         self._gated[sensor] = (first, t_s)
-        return t_s - first if sensor in _ANCHORS else 0.0
+        return t_s - first
 
     def _may_reanchor(self, sensor: Sensor) -> bool:
-        """The AHRS and the DVL always; the GPS only while the filter knows it has lost its way (DEGRADED).
+        """The AHRS and the DVL always; the GPS only while the filter knows it has lost its way (DEGRADED);
+        no other sensor (none of them measures a state the filter can be put back on alone).
 
         A filter at one with its heading and its way over ground is right to hold out against fixes that
         all jump 50 m (fault gps-jump, the whole of a surfacing): that is a receiver's fault.  One that has
         gone DEGRADED under water has nothing better than the fix.
         """
-        return sensor is not Sensor.GPS or self.health() is Health.DEGRADED
+        return sensor in _ANCHORS and (sensor is not Sensor.GPS or self.health() is Health.DEGRADED)
 
     def _reanchor(
         self, sensor: Sensor, t_s: float, z: NDArray[np.float64], R_: NDArray[np.float64], nis: float
