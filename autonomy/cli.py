@@ -880,9 +880,12 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         print(f"  stop: vehicle {stop['vehicle']} at {stop['t_s']:g} s: {stop['reason']}")
     for stall in s["stalls"]:
         print(f"  stall: vehicle {stall['vehicle']} at {stall['t_s']:g} s in {stall['mode']}: the mission went on")
+    for c in s["contacts"]:
+        what = "an obstacle" if c["with_vehicle"] is None else f"vehicle {c['with_vehicle']}"
+        print(f"  CONTACT: vehicle {c['vehicle']} at {c['t_s']:.2f} s with {what}, {c['penetration_m']:.2f} m in")
     for failure in s["expect_failures"]:
         print(f"  expect: {failure}")
-    return 0
+    return 0 if s["expect_ok"] else 1
 
 
 def _fault_lines(records: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -900,7 +903,9 @@ def _fault_lines(records: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def _add_sim_parser(sub: _Subparsers) -> None:
-    sim = sub.add_parser("sim", help="fly a scenario with emulated vehicles, faster than real time")
+    sim = sub.add_parser(
+        "sim", help="fly a scenario with emulated vehicles, faster than real time; exit 1 when its [expect] fails"
+    )
     sim.add_argument(
         "scenario", nargs="?", help="scenario file (default: the paper's, config/scenarios/paper-fig6.toml)"
     )
@@ -1086,18 +1091,19 @@ def _cmd_fleet_status(args: argparse.Namespace) -> int:
     from datetime import UTC, datetime
 
     from autonomy.fleet.state import load_fleet_state
-    from autonomy.fleet.status import fleet_processes, format_status, query_vehicles, status_dict
+    from autonomy.fleet.status import fleet_contacts, fleet_processes, format_status, query_vehicles, status_dict
 
     state = load_fleet_state(_fleet_dir(args))
     processes = fleet_processes(state)
     reports = query_vehicles(state.ground_stations, timeout_s=args.timeout)
+    contacts = fleet_contacts(state)
     now = datetime.now(UTC)
     if args.json:
-        print(json.dumps(status_dict(state, processes, reports, now), indent=2))
+        print(json.dumps(status_dict(state, processes, reports, now, contacts), indent=2))
     else:
-        for line in format_status(state, processes, reports, now):
+        for line in format_status(state, processes, reports, now, contacts):
             print(line)
-    healthy = all(p.pids for p in processes) and all(r.answered for r in reports.values())
+    healthy = all(p.pids for p in processes) and all(r.answered for r in reports.values()) and not contacts.total
     return 0 if healthy else 1
 
 
@@ -1140,7 +1146,9 @@ def _add_fleet_parsers(sub: _Subparsers) -> None:
     )
     down.set_defaults(func=_cmd_fleet_down)
     status = fsub.add_parser(
-        "status", help="each process alive or not; each vehicle's mode, position and health over MAVLink"
+        "status",
+        help="each process alive or not; each vehicle's mode, position and health over MAVLink, and its contacts; "
+        "exit 1 unless every process runs, every vehicle answers and none has touched anything",
     )
     status.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
     status.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -26,6 +26,8 @@ The config file (paths in it are relative to the file)::
     # bind = "127.0.0.1:14550"
     # state_dir = "state"                           # where the parameter file lives
 
+    # contacts_file = "contacts.jsonl"              # every contact, one JSON line each (the ground truth)
+
     # [truth]                                       # optional: the true state for `rasauv channel`
     # fleet = "loopback"
     # connect = ["tcp/127.0.0.1:7447"]              # the channel process listens there
@@ -47,15 +49,25 @@ whom, and when.  It is the emulator's, as the water is: no daemon reads it.
 It needs ``time_factor = 1`` (the channel runs on the real clock).  On the
 same session it reads the other emulators' true states: its range finder sees
 their hulls (:mod:`vehicle_model.hulls`), as the lockstep simulator's does.
+
+Contacts (:mod:`vehicle_model.contacts`: the hull on an obstacle, or another
+hull nearer than 1 m) are the emulation layer's ground truth, and never
+silent: the board reports each on its wire (the daemon tells the ground
+station), the process announces it on stderr (``CONTACT ...``, the journal)
+and appends it to ``contacts_file`` (one JSON object per line: ``utc``,
+``t_s``, ``vehicle``, ``with_vehicle`` (null: an obstacle), ``penetration_m``),
+which ``rasauv fleet status`` reads.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from types import FrameType
 from typing import Annotated, Self
@@ -83,7 +95,7 @@ from bridge.mavlink.gcs import (
     VehicleStatus,
 )
 from bridge.mavlink.params import ParameterStore
-from bridge.records import MissionMode
+from bridge.records import ContactFrame, MissionMode
 from bridge.shipped import shipped_file
 from bridge.tomlconfig import FileSection, load_toml
 from bridge.transport import UdpTransport
@@ -125,6 +137,8 @@ class EmulateConfig(FileSection):
     board: BoardSideConfig
     gcs: EmulatorGcsConfig | None = None
     truth: TruthFeedConfig | None = None
+    contacts_file: str = "contacts.jsonl"
+    """Every contact, one JSON line each; relative to the config file."""
 
     @model_validator(mode="after")
     def _truth_in_real_time(self) -> EmulateConfig:
@@ -322,7 +336,7 @@ def _hulls_now(table: TruthTable, submerged: Callable[[], bool]) -> HullsNow:
 
     def hulls() -> NDArray[np.float64]:
         if not submerged():
-            return np.empty((0, 3))
+            return np.empty((0, 4))
         now = time.time()
         seen = []
         for vid in sorted(table.vehicle_ids):
@@ -330,8 +344,8 @@ def _hulls_now(table: TruthTable, submerged: Callable[[], bool]) -> HullsNow:
             sample = table.latest(vid)
             if truth.known and not truth.surfaced and sample is not None:
                 n, e, _ = truth.position_ned_m
-                seen.append((n, e, math.atan2(sample.ve_mps, sample.vn_mps)))
-        return np.array(seen, dtype=np.float64).reshape(-1, 3)
+                seen.append((n, e, math.atan2(sample.ve_mps, sample.vn_mps), vid))
+        return np.array(seen, dtype=np.float64).reshape(-1, 4)
 
     return hulls
 
@@ -364,20 +378,49 @@ def run_realtime(
     return ticks
 
 
-def _announcing(process: EmulatedProcess, announce: Callable[[str], None]) -> Callable[[float], None]:
+def contact_record(vehicle_id: int, frame: ContactFrame, utc_s: float) -> dict[str, object]:
+    """One line of ``contacts_file``."""
+    return {
+        "utc": datetime.fromtimestamp(utc_s, UTC).isoformat(timespec="milliseconds"),
+        "t_s": round(frame.t_s, 3),
+        "vehicle": vehicle_id,
+        "with_vehicle": frame.other_vehicle_id,
+        "penetration_m": round(frame.penetration_m, 3),
+    }
+
+
+def _announcing(
+    process: EmulatedProcess, announce: Callable[[str], None], vehicle_id: int, contacts_file: Path | None = None
+) -> Callable[[float], None]:
     """``process.step`` that also tells ``announce`` what an operator watches the board for: depth-state
-    changes (a surface or dive request taken) and the board's command timeout holding the safe state."""
+    changes (a surface or dive request taken), the board's command timeout holding the safe state, and
+    every contact (also a line of ``contacts_file``: a file that cannot be written is said once, and the
+    run goes on)."""
     board = process.board
-    last = [board.emulator.depth_state, board.timed_out]
+    emulator = board.emulator
+    last = [emulator.depth_state, board.timed_out]
+    told = [len(emulator.contacts), False]
 
     def step(t_s: float) -> None:
         process.step(t_s)
-        depth, timed_out = board.emulator.depth_state, board.timed_out
+        depth, timed_out = emulator.depth_state, board.timed_out
         if depth is not last[0]:
             announce(f"depth {depth.name} at {t_s:.1f} s")
         if timed_out != last[1]:
             announce(f"command timeout at {t_s:.1f} s: thrust 0, rudder neutral" if timed_out else "commanded again")
         last[:] = [depth, timed_out]
+        for frame in emulator.contacts[told[0] :]:
+            announce(f"{frame.describe()} at {frame.t_s:.1f} s")
+            if contacts_file is None:
+                continue
+            try:
+                with contacts_file.open("a", encoding="utf-8") as f:
+                    f.write(json.dumps(contact_record(vehicle_id, frame, time.time())) + "\n")
+            except OSError as exc:
+                if not told[1]:
+                    announce(f"cannot record contacts in {contacts_file}: {exc}")
+                told[1] = True
+        told[0] = len(emulator.contacts)
 
     return step
 
@@ -411,7 +454,12 @@ def serve(
     notifier.ready(f"vehicle {config.vehicle_id}: " + "; ".join(process.endpoints()))
     try:
         return run_realtime(
-            _announcing(process, lambda line: announce(f"vehicle {config.vehicle_id}: {line}")),
+            _announcing(
+                process,
+                lambda line: announce(f"vehicle {config.vehicle_id}: {line}"),
+                config.vehicle_id,
+                base / config.contacts_file,
+            ),
             process.board.emulator.config.dt_s,
             clock,
             time.sleep,

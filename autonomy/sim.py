@@ -72,6 +72,7 @@ from vehicle_model import (
 from vehicle_model import state as plant
 from vehicle_model.acoustic_channel import ChannelConfig, MemoryAcousticChannel, Reception, VehicleTruth
 from vehicle_model.board import EmulatedBoard, actuator_limits
+from vehicle_model.contacts import VERTICAL_CLEAR_M
 from vehicle_model.hulls import HullsNow
 from vehicle_model.wire_noise import MalformedFrames, NoisyTransport
 
@@ -81,11 +82,6 @@ PHYSICS_DT_S = 0.05
 CONTROL_EVERY = 2  # physics steps per control tick: 10 Hz
 GOAL_RADIUS_M = 50.0
 """'Near the last waypoint', for the track's nearest point on the path: the formation's extent, with room."""
-CONTACT_M = 1.0
-"""Two vehicles at the same depth closer than this (a REMUS 100 is 1.6 m long, 0.19 m across) collide."""
-VERTICAL_CLEAR_M = 1.5
-"""Two vehicles this far apart in depth pass one above the other: the hull's 0.19 m and each one's depth
-keeping (+-0.5 m), with room.  A vehicle rising to the surface is at its depth for the first of it."""
 
 
 @dataclass
@@ -233,11 +229,11 @@ def _build(
             me = emulators[vid]
             # The same water column as the scorer's (VERTICAL_CLEAR_M): a hull at the surface passes above.
             seen = [
-                e.state_array[[plant.X, plant.Y, plant.PSI]]
+                (*e.state_array[[plant.X, plant.Y, plant.PSI]], other)
                 for other, e in emulators.items()
                 if other != vid and abs(e.nominal_depth_m - me.nominal_depth_m) < VERTICAL_CLEAR_M
             ]
-            return np.array(seen, dtype=np.float64).reshape(-1, 3)
+            return np.array(seen, dtype=np.float64).reshape(-1, 4)
 
         return hulls
 
@@ -759,6 +755,28 @@ RELAXATION_LEVELS = (Relaxation.COHESION, Relaxation.SPEED, Relaxation.SAFETY_MA
 """The levels a relaxation spell is counted at in the summary (the safe stop is counted on its own)."""
 
 
+def _contacts(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
+    """Every contact the boards reported (each vehicle of a pair reports its own), in time order."""
+    out = [
+        {"t_s": c.t_s, "vehicle": v.vid, "with_vehicle": c.other_vehicle_id, "penetration_m": c.penetration_m}
+        for v in vehicles
+        for c in v.emulator.contacts
+    ]
+    return sorted(out, key=lambda c: (c["t_s"], c["vehicle"]))
+
+
+def _contact_count(vehicles: list[_Vehicle]) -> int:
+    """Contacts as the boards reported them: each with an obstacle, and each of a pair once.
+
+    Both boards of a pair report its contact; a board steps its physics before the next one has, so a
+    graze one catches the other may miss: each pair counts the larger of its two boards' counts.
+    """
+    rocks = sum(c.other_vehicle_id is None for v in vehicles for c in v.emulator.contacts)
+    seen = Counter((v.vid, c.other_vehicle_id) for v in vehicles for c in v.emulator.contacts if c.other_vehicle_id)
+    pairs = {tuple(sorted(k)) for k in seen}
+    return rocks + sum(max(seen[(a, b)], seen[(b, a)]) for a, b in pairs)
+
+
 def _reached(v: _Vehicle, goal: Sequence[float]) -> bool:
     """In RECOVERY, and its track on the path (A-C) came within the goal radius of the last waypoint.
 
@@ -790,7 +808,8 @@ def _summary(
     goal = scenario.path.waypoints[-1]
     clearance = math.inf
     nearest_rock: dict[str, Any] | None = None
-    collisions = 0
+    contacts = _contacts(vehicles)
+    collisions = _contact_count(vehicles)
     ekf_err: list[float] = []
     slot_err: list[float] = []
     steps_ms: list[float] = []
@@ -802,7 +821,6 @@ def _summary(
             if c[k] < clearance:
                 clearance = float(c[k])
                 nearest_rock = {"t_s": v.truth[k][0], "vehicle": v.vid, "at_ne_m": [float(pts[k, 0]), float(pts[k, 1])]}
-            collisions += int(np.sum((c[1:] <= 0.0) & (c[:-1] > 0.0)) + (c[0] <= 0.0))
         for tick, (_, x, y) in zip(v.ticks, v.truth, strict=True):
             if tick is None:
                 continue  # its daemon was down: no estimate, no slot, no decision
@@ -814,7 +832,6 @@ def _summary(
     separation = math.inf
     nearest_pair: dict[str, Any] | None = None
     formation_err: list[float] = []
-    touching: set[tuple[int, int]] = set()
     n = min(len(v.truth) for v in vehicles)
     for i in range(n):
         for a in range(len(vehicles)):
@@ -832,11 +849,6 @@ def _summary(
                         "vehicles": [va.vid, vb.vid],
                         "at_ne_m": [[xa, ya], [xb, yb]],
                     }
-                if d < CONTACT_M and (a, b) not in touching:
-                    touching.add((a, b))
-                    collisions += 1
-                elif d >= CONTACT_M:
-                    touching.discard((a, b))
                 ta, tb = va.ticks[i], vb.ticks[i]
                 if ta is not None and tb is not None and ta.mode is MissionMode.A and tb.mode is MissionMode.A:
                     dx = (xa - xb) - (ta.slot_ne_m[0] - tb.slot_ne_m[0])
@@ -853,6 +865,7 @@ def _summary(
         "speedup": sim_t / wall_s if wall_s > 0 else None,
         "reached_goal": reached,
         "collisions": collisions,
+        "contacts": contacts,
         "min_clearance_m": clearance if math.isfinite(clearance) else None,
         "min_separation_m": separation if math.isfinite(separation) else None,
         # Where and when: the first thing anyone asks of a run that came too close (true positions).

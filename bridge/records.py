@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from bridge.errors import ConfigError
 
 __all__ = [
+    "CONTACT_REPEAT_S",
     "ActuatorCommand",
     "ActuatorFault",
     "ActuatorFrame",
@@ -25,6 +26,7 @@ __all__ = [
     "AhrsFrame",
     "AutonomyHeartbeat",
     "BoardInput",
+    "ContactFrame",
     "DepthRequest",
     "DepthState",
     "DepthStateFrame",
@@ -115,7 +117,36 @@ class DepthStateFrame:
     state: DepthState
 
 
-SensorFrame = DvlFrame | AhrsFrame | GpsFrame | RangeFrame | ActuatorFrame | DepthStateFrame
+CONTACT_REPEAT_S = 1.0
+"""The board repeats a contact's report this often while it lasts: one report alone is lost if nobody listens
+yet (a board sends to the autonomy it last heard).  A receiver takes a report of what it heard touched within
+``1.5 * CONTACT_REPEAT_S`` as the same contact."""
+
+
+@dataclass(frozen=True)
+class ContactFrame:
+    """The hull touched something: sent when the contact begins and every CONTACT_REPEAT_S while it lasts.
+
+    ``other_vehicle_id``: the vehicle touched (its acoustic and MAVLink id,
+    1..15), or None for an obstacle (a rock, a wall, the seabed).
+    ``penetration_m``: how far in (m, >= 0) when it was detected: the
+    vehicle's centre inside the obstacle, or how much nearer than
+    ``vehicle_model.contacts.CONTACT_M`` the two vehicles' centres were.
+    In the emulation layer this is the ground truth; a real board would
+    raise it from a shock on its accelerometers.
+    """
+
+    t_s: float
+    other_vehicle_id: int | None
+    penetration_m: float
+
+    def describe(self) -> str:
+        """What an operator reads: ``CONTACT with vehicle 2, 0.31 m in`` or ``CONTACT with an obstacle, ...``."""
+        what = "an obstacle" if self.other_vehicle_id is None else f"vehicle {self.other_vehicle_id}"
+        return f"CONTACT with {what}, {self.penetration_m:.2f} m in"
+
+
+SensorFrame = DvlFrame | AhrsFrame | GpsFrame | RangeFrame | ActuatorFrame | DepthStateFrame | ContactFrame
 
 
 @dataclass(frozen=True)

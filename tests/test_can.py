@@ -38,6 +38,7 @@ from bridge.records import (
     AhrsFrame,
     AutonomyHeartbeat,
     BoardInput,
+    ContactFrame,
     DepthRequest,
     DepthState,
     DepthStateFrame,
@@ -141,6 +142,9 @@ def assert_sensor_close(sent: SensorFrame, got: SensorFrame) -> None:
         assert got.faults == sent.faults
     elif isinstance(sent, DepthStateFrame) and isinstance(got, DepthStateFrame):
         assert got.state == sent.state
+    elif isinstance(sent, ContactFrame) and isinstance(got, ContactFrame):
+        assert got.other_vehicle_id == sent.other_vehicle_id
+        assert got.penetration_m == pytest.approx(sent.penetration_m, abs=0.0005 + 1e-12)
     else:  # pragma: no cover
         raise AssertionError(f"unexpected {sent!r}")
 
@@ -162,6 +166,8 @@ ONE_OF_EACH_SENSOR: list[SensorFrame] = [
     RangeFrame(1.0, math.radians(-60.0), None, 60.0),
     ActuatorFrame(1.0, 1500.0, math.radians(-7.25), ActuatorFault.RUDDER | ActuatorFault.COMMAND_TIMEOUT),
     DepthStateFrame(1.0, DepthState.SURFACING),
+    ContactFrame(1.0, None, 0.123),
+    ContactFrame(1.0, 3, 0.5),
 ]
 ONE_OF_EACH_INPUT: list[BoardInput] = [
     ActuatorCommand(1.0, 1525.5, math.radians(5.55)),
@@ -253,6 +259,13 @@ def test_every_board_input_round_trips_from_the_autonomy_to_the_board() -> None:
         assert_input_close(sent, received)
     assert p.wire.counters["tx.ThrusterCommand"] == 1 and p.wire.counters["tx.RudderCommand"] == 1
     assert p.board.counters["rx.DepthRequest"] == 2
+
+
+def test_a_contact_deeper_than_the_signal_holds_is_sent_at_its_top_not_refused() -> None:
+    with pair() as p:
+        p.board.publish([ContactFrame(1.0, None, 80.0)])
+        (got,) = p.wire.poll()
+    assert isinstance(got, ContactFrame) and got.penetration_m == pytest.approx(65.535)
 
 
 def test_received_frames_are_stamped_with_the_receivers_clock() -> None:

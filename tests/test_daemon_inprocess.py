@@ -16,6 +16,7 @@ import socket
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -23,7 +24,7 @@ from autonomy.daemon.config import load_daemon_config
 from autonomy.daemon.run import VehicleDaemon
 from autonomy.emulate import EmulatedProcess, load_emulate_config
 from bridge.mavlink.dialect import AUTONOMY_COMPONENT_ID, GCS_COMPONENT_ID, mavlink, new_codec
-from bridge.records import ActuatorCommand, DepthState, MissionMode
+from bridge.records import ActuatorCommand, ContactFrame, DepthState, MissionMode
 from bridge.transport import UdpAddress, UdpTransport
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,13 +66,25 @@ class Harness:
 
 
 @pytest.fixture
-def harness(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Harness]:
+def scenario(tmp_path: Path, request: pytest.FixtureRequest) -> Path:
+    """The mission both fly: paper-fig6, or (indirect ``"inside a rock"``) paper-fig6 with vehicle 1 launched
+    inside a rock 1 m across."""
+    if getattr(request, "param", None) != "inside a rock":
+        return SCENARIO
+    rock = '[[obstacles]]\nkind = "circle"\ncenter = [-5.0, 0.0]\nradius_m = 1.0\n\n[[obstacles]]   # O1'
+    path = tmp_path / "inside-a-rock.toml"
+    path.write_text(SCENARIO.read_text().replace("[[obstacles]]   # O1", rock, 1))
+    return path
+
+
+@pytest.fixture
+def harness(tmp_path: Path, request: pytest.FixtureRequest, scenario: Path) -> Iterator[Harness]:
     """A daemon (sensors on UDP MAVLink, actuators on a virtual CAN bus) and its board, the mission started."""
     extra: str = getattr(request, "param", "")
     board, gcs, zenoh = _free(socket.SOCK_DGRAM), _free(socket.SOCK_DGRAM), _free(socket.SOCK_STREAM)
     channel = f"daemon-test-{next(_channels)}"
     (tmp_path / "emulate.toml").write_text(
-        f'vehicle_id = 1\nscenario = "{SCENARIO}"\n[board.mavlink]\nbind = "127.0.0.1:{board}"\n'
+        f'vehicle_id = 1\nscenario = "{scenario}"\n[board.mavlink]\nbind = "127.0.0.1:{board}"\n'
         f'[board.can]\ninterface = "virtual"\nchannel = "{channel}"\n'
     )
     (tmp_path / "daemon.toml").write_text(
@@ -92,7 +105,7 @@ bind = "127.0.0.1:{gcs}"
 [acoustic.zenoh]
 listen = ["tcp/127.0.0.1:{zenoh}"]
 [mission]
-file = "{SCENARIO}"
+file = "{scenario}"
 epoch_utc = 2027-01-15T08:00:00Z
 autostart = true
 [log]
@@ -141,14 +154,19 @@ class Gcs:
         self.udp.send(msg.pack(self.codec))
         self.codec.seq = (self.codec.seq + 1) % 256
 
-    def acks(self) -> list[tuple[int, int]]:
+    def hello(self) -> None:
+        msg = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+        self.udp.send(msg.pack(self.codec))
+
+    def received(self, kind: str) -> list[Any]:
         out = []
         while select.select([self.udp.fileno()], [], [], 0.05)[0]:
             for datagram in self.udp.receive():
-                for m in self.codec.parse_buffer(datagram) or []:
-                    if m.get_type() == "COMMAND_ACK":
-                        out.append((int(m.command), int(m.result)))
+                out += [m for m in self.codec.parse_buffer(datagram) or [] if m.get_type() == kind]
         return out
+
+    def acks(self) -> list[tuple[int, int]]:
+        return [(int(m.command), int(m.result)) for m in self.received("COMMAND_ACK")]
 
 
 def test_actuator_commands_go_out_on_can_and_sensors_come_in_on_mavlink(harness: Harness) -> None:
@@ -240,6 +258,30 @@ def test_a_forced_disarm_during_the_mission_aborts(harness: Harness) -> None:
     acks = gcs.acks()
     assert (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_TEMPORARILY_REJECTED) in acks
     assert acks.count((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_RESULT_ACCEPTED)) == 1
+
+
+def test_a_contact_the_board_reports_is_critical_at_the_ground_station_and_counted(harness: Harness) -> None:
+    gcs = Gcs(harness.gcs_port)
+    gcs.hello()
+    harness.run(0.2)
+    gcs.received("STATUSTEXT")  # what came before
+    board_mavlink = next(w for w in harness.emulated.wires if type(w).__name__ == "MavlinkBoardSide")
+    board_mavlink.publish([ContactFrame(harness.t[0], 2, 0.3)])  # the board's COLLISION, on its real wire
+    harness.run(0.2)
+    texts = [(int(m.severity), m.text) for m in gcs.received("STATUSTEXT")]
+    assert (mavlink.MAV_SEVERITY_CRITICAL, "CONTACT with vehicle 2, 0.30 m in") in texts, texts
+    assert harness.said("CONTACT with vehicle 2, 0.30 m in at ")
+    assert harness.daemon.counters["contacts"] == 1
+    assert dict(harness.daemon.vehicle_status(harness.daemon.clock()).figures)["CONTACTS"] == 1.0
+    assert harness.mode() is MissionMode.LOITER, "a contact is told, not a fault the mission stops for"
+
+
+@pytest.mark.parametrize("scenario", ["inside a rock"], indirect=True)
+def test_a_contact_at_launch_before_the_autonomy_listens_is_told_from_the_boards_repeat(harness: Harness) -> None:
+    # The board's first report (at its first step) went to nobody: it sends to the autonomy it last heard.
+    harness.run(2.0)
+    assert harness.said("CONTACT with an obstacle"), harness.lines
+    assert harness.daemon.counters["contacts"] == 1, "the repeats while it lasts are the same contact"
 
 
 def test_a_silent_board_is_a_fault(harness: Harness) -> None:

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import itertools
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from autonomy.emulate import load_emulate_config, run_realtime
+from autonomy.emulate import EmulatedProcess, _announcing, load_emulate_config, run_realtime
 from bridge.errors import ConfigError
 from bridge.mavlink.board import MavlinkBoardWire
 from bridge.records import ActuatorCommand, ActuatorFrame, AhrsFrame
@@ -89,3 +91,47 @@ def test_emulate_process_streams_sensors_obeys_commands_and_stops_on_sigterm(tmp
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _inside_a_rock(tmp_path: Path) -> tuple[EmulatedProcess, Path, list[float]]:
+    """Vehicle 1 of paper-fig6 launched inside a rock 1 m across: in contact from its first step."""
+    rock = '[[obstacles]]\nkind = "circle"\ncenter = [-5.0, 0.0]\nradius_m = 1.0\n\n[[obstacles]]   # O1'
+    scenario = tmp_path / "inside-a-rock.toml"
+    scenario.write_text(SCENARIO.read_text().replace("[[obstacles]]   # O1", rock, 1))
+    path = tmp_path / "emulate.toml"
+    path.write_text(f'vehicle_id = 1\nscenario = "{scenario}"\n[board.mavlink]\nbind = "127.0.0.1:0"\n')
+    config, base = load_emulate_config(path)
+    t = [0.0]
+    return EmulatedProcess.from_config(config, base, lambda: t[0]), base, t
+
+
+def _two_seconds(step: Callable[[float], None], t: list[float]) -> None:
+    for _ in range(40):
+        t[0] = round(t[0] + 0.05, 9)
+        step(t[0])
+
+
+def test_every_contact_is_announced_and_appended_to_the_contacts_file(tmp_path: Path) -> None:
+    process, base, t = _inside_a_rock(tmp_path)
+    said: list[str] = []
+    try:
+        _two_seconds(_announcing(process, said.append, 1, base / "contacts.jsonl"), t)
+    finally:
+        process.close()
+    told = [line for line in said if line.startswith("CONTACT")]
+    assert told == ["CONTACT with an obstacle, 1.00 m in at 0.1 s"]
+    (record,) = [json.loads(line) for line in (base / "contacts.jsonl").read_text().splitlines()]
+    assert record["vehicle"] == 1 and record["with_vehicle"] is None and record["t_s"] == 0.05
+    assert record["penetration_m"] == 1.0 and record["utc"].endswith("+00:00")
+
+
+def test_a_contacts_file_that_cannot_be_written_is_said_once_and_the_board_goes_on(tmp_path: Path) -> None:
+    process, base, t = _inside_a_rock(tmp_path)
+    (base / "a-directory").mkdir()
+    said: list[str] = []
+    try:
+        _two_seconds(_announcing(process, said.append, 1, base / "a-directory"), t)
+    finally:
+        process.close()
+    assert sum(line.startswith("cannot record contacts in") for line in said) == 1
+    assert process.board.emulator.t_s == pytest.approx(2.0), "the board stepped on"

@@ -40,7 +40,7 @@ from autonomy.fleet.launch import FleetError, child_environment, default_fleet_d
 from autonomy.fleet.plan import FleetPlan, Role, free_ports, plan_fleet, write_fleet
 from autonomy.fleet.procs import command_line, instances
 from autonomy.fleet.state import FleetState, ProcessRecord, latest_fleet_dir, load_fleet_state, save_fleet_state
-from autonomy.fleet.status import fleet_processes, format_status, query_vehicles
+from autonomy.fleet.status import fleet_contacts, fleet_processes, format_status, query_vehicles
 from bridge.errors import ConfigError
 from bridge.flightlog import FlightLogReader
 from bridge.records import MissionMode
@@ -293,12 +293,40 @@ def test_status_of_a_fleet_that_is_not_running_says_so_and_exits_1(
     lines = format_status(state, fleet_processes(state), reports, NOW + timedelta(seconds=42))
     assert lines[0].startswith(f"fleet t in {tmp_path} (up): mission time 42 s")
     assert re.search(r"daemon-1\s+\d+\s+not running", "\n".join(lines))
-    assert re.search(r"^  1\s+-\s+-\s+-\s+no answer\s+127\.0\.0\.1:9$", "\n".join(lines), re.M), lines
+    assert re.search(r"^  1\s+-\s+-\s+-\s+no answer\s+127\.0\.0\.1:9\s+-$", "\n".join(lines), re.M), lines
     assert main(["fleet", "status", "--dir", str(tmp_path), "--timeout", "0.5"]) == 1
     assert "no answer" in capsys.readouterr().out
     assert main(["fleet", "status", "--dir", str(tmp_path), "--timeout", "0.5", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
     assert data["vehicles"][0]["answered"] is False and data["processes"][0]["running"] is False
+
+
+def test_status_shows_each_vehicles_contacts_from_its_emulators_file_and_exits_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = tmp_path / "emulate.toml"
+    config.write_text(f'vehicle_id = 2\nscenario = "{PAPER}"\n[board.mavlink]\nbind = "127.0.0.1:9"\n')
+    (tmp_path / "contacts.jsonl").write_text(
+        '{"utc": "2027-01-15T08:03:38.100+00:00", "t_s": 218.1, "vehicle": 2, "with_vehicle": null, '
+        '"penetration_m": 0.31}\n'
+        "not json\n"
+        '{"t_s": "soon", "vehicle": 2, "with_vehicle": 1, "penetration_m": 0.2}\n'
+        '{"t_s": 230.0, "vehicle": 2, "with_vehicle": 3, "penetration_m": 0.12}\n'
+    )
+    record = _record("emulator-2", Role.EMULATOR, 2**22 + 12346, ["nothing"])
+    record = record.model_copy(update={"vehicle_id": 2, "config": str(config)})
+    state = _state(tmp_path, [record]).model_copy(update={"ground_stations": {2: "127.0.0.1:9"}})
+    save_fleet_state(state, tmp_path)
+    contacts = fleet_contacts(state)
+    assert contacts.total == 2 and contacts.unreadable == 2
+    reports = query_vehicles(state.ground_stations, timeout_s=0.5)
+    text = "\n".join(format_status(state, fleet_processes(state), reports, NOW, contacts))
+    assert "2 (last: vehicle 3, 0.12 m in, at 230 s)" in text and "CONTACTS: 2" in text, text
+    assert "2 line(s) of the emulators' contact files were not contact records" in text
+    assert main(["fleet", "status", "--dir", str(tmp_path), "--timeout", "0.5", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["contacts"] == 2 and data["contact_lines_unreadable"] == 2
+    assert [c["with_vehicle"] for c in data["vehicles"][0]["contacts"]] == [None, 3]
 
 
 # ------------------------------------------------------------------ the acceptance test: a fleet flown for a minute

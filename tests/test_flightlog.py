@@ -31,6 +31,7 @@ from bridge.records import (
     ActuatorFault,
     ActuatorFrame,
     AhrsFrame,
+    ContactFrame,
     DepthState,
     DepthStateFrame,
     DvlFrame,
@@ -63,6 +64,7 @@ def _write_every_topic(log: VehicleLog) -> None:
             RangeFrame(0.5, 0.2, None, 60.0),
             ActuatorFrame(0.5, 1190.0, 0.009, ActuatorFault.RUDDER),
             DepthStateFrame(0.5, DepthState.SURFACED),
+            ContactFrame(0.5, 2, 0.3),
         ]
     )
     log.log_obstacles(0.6, [OBSTACLE], [0.9])
@@ -109,6 +111,7 @@ def test_every_topic_reads_back_as_written(every_topic: Path) -> None:
     assert by_topic[T.MODE].payload["mode"] == "A" and by_topic[T.MODE].payload["pattern"] == "line"
     assert by_topic[T.ACOUSTIC_RX].payload["messages"] == [{"type": "NAV", "x_m": 9.0}]
     assert T.obstacles_from_payload(by_topic[T.OBSTACLES].payload) == [OBSTACLE]
+    assert by_topic[T.SENSOR_CONTACT].payload == {"t_s": 0.5, "other_vehicle_id": 2, "penetration_m": 0.3}
 
 
 def test_pose_fix_scene_and_log_topics_carry_foxglove_schema_names(every_topic: Path) -> None:

@@ -33,6 +33,7 @@ from bridge.records import (
     AhrsFrame,
     AutonomyHeartbeat,
     BoardInput,
+    ContactFrame,
     DepthRequest,
     DepthState,
     DepthStateFrame,
@@ -59,6 +60,8 @@ FRAMES: list[SensorFrame] = [
     ActuatorFrame(11.2, 1499.0, -0.05),
     ActuatorFrame(11.3, 0.0, 0.0, ActuatorFault.COMMAND_TIMEOUT | ActuatorFault.RUDDER),
     DepthStateFrame(11.4, DepthState.SURFACING),
+    ContactFrame(11.5, None, 0.37),
+    ContactFrame(11.6, 2, 0.0),
 ]
 INPUTS: list[BoardInput] = [
     ActuatorCommand(5.0, 1500.0, 0.12),
@@ -111,6 +114,10 @@ def assert_frame_close(sent: SensorFrame, got: SensorFrame) -> None:
         assert got.rpm == pytest.approx(sent.rpm, rel=f32, abs=1e-3)
         assert got.rudder_rad == pytest.approx(sent.rudder_rad, rel=f32, abs=1e-7)
         assert got.faults == sent.faults
+    elif isinstance(sent, ContactFrame):
+        assert isinstance(got, ContactFrame)
+        assert got.other_vehicle_id == sent.other_vehicle_id
+        assert got.penetration_m == pytest.approx(sent.penetration_m, rel=f32, abs=1e-9)
     else:
         assert got == DepthStateFrame(RX_T, sent.state)
 
@@ -307,6 +314,13 @@ def test_out_of_range_fields_are_decode_errors() -> None:
     _bad(m.MAVLink_named_value_int_message(0, b"DEPTH_ST", 9), "range")
     _bad(m.MAVLink_named_value_int_message(0, b"OTHER", 1), "unexpected")
     _bad(m.MAVLink_system_time_message(0, 0), "unexpected")
+    contact = frame_to_message(ContactFrame(0.0, 2, 0.3), SCALE)
+    for field, value in (("horizontal_minimum_delta", 0.5), ("horizontal_minimum_delta", math.nan), ("id", 256)):
+        bad = frame_to_message(ContactFrame(0.0, 2, 0.3), SCALE)
+        setattr(bad, field, value)
+        _bad(bad, "range")
+    contact.src = m.MAV_COLLISION_SRC_ADSB
+    _bad(contact, "range")
     cmd = input_to_message(ActuatorCommand(0.0, 100.0, 0.0), SCALE, VEHICLE)
     cmd.controls[2] = math.nan
     _bad(cmd, "range", to_input=True)

@@ -70,7 +70,7 @@ def test_no_plot_leaves_the_picture_out_and_the_summary_and_logs_in(tmp_path: Pa
     scenario = tmp_path / "five-seconds.toml"
     scenario.write_text(text)
     out = tmp_path / "out"
-    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 0
+    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 1, "5 s reach no goal"
     assert (out / "summary.json").exists() and (out / "vehicle-1.mcap").exists()
     assert not (out / "tracks.png").exists()
 
@@ -116,7 +116,36 @@ def test_an_estimator_put_back_on_its_sensors_says_so_in_the_flight_log(tmp_path
     scenario = tmp_path / "first-40-s.toml"
     scenario.write_text(text.replace("duration_s = 670.0", "duration_s = 40.0"))
     out = tmp_path / "out"
-    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 0
+    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 1, "40 s reach no goal"
     lines = [m.payload["message"] for m in read_log(out / "vehicle-2.mcap", ["/log"])]
     lines = [line for line in lines if "re-anchored" in line]
     assert lines and "dvl" in lines[0]
+
+
+def test_a_contact_is_reported_by_both_boards_counted_once_logged_and_fails_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = _short_survey(tmp_path).read_text().replace("duration_s = 400.0", "duration_s = 3.0")
+    text = text.replace("start = [-15.0, -6.0, 0.0]", "start = [-5.0, 0.6, 0.0]", 1)  # vehicle 2 on vehicle 1
+    scenario = tmp_path / "touching.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sim", str(scenario), "--out", str(out), "--quiet", "--no-plot"]) == 1, "expect_ok is false"
+    assert "CONTACT: vehicle 1 at 0.05 s with vehicle 2" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["collisions"] == 1, "a pair's contact is one contact, though both boards report it"
+    assert [(c["vehicle"], c["with_vehicle"]) for c in summary["contacts"]] == [(1, 2), (2, 1)]
+    assert "collisions: 1" in summary["expect_failures"]
+    messages = list(read_log(out / "vehicle-1.mcap"))
+    contact = next(m.payload for m in messages if m.topic == "/sensor/contact")
+    assert contact["other_vehicle_id"] == 2 and contact["penetration_m"] == pytest.approx(0.4, abs=0.05)
+    told = [m for m in messages if m.topic == "/log" and "the board reports a CONTACT" in m.payload["message"]]
+    assert len(told) == 1 and "with vehicle 2" in told[0].payload["message"], "the board's repeats are one contact"
+
+
+def test_sim_exits_0_when_the_scenario_meets_its_expectations(tmp_path: Path) -> None:
+    text = _short_survey(tmp_path).read_text().replace("duration_s = 400.0", "duration_s = 5.0")
+    assert text.rstrip().endswith('"RECOVERY"]'), "the survey's [expect] is its last section"
+    scenario = tmp_path / "expects-no-contact.toml"
+    scenario.write_text(text.split("[expect]")[0] + "[expect]\nmin_clearance_m = 1.0\n")
+    assert main(["sim", str(scenario), "--out", str(tmp_path / "out"), "--quiet", "--no-plot"]) == 0

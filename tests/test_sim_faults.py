@@ -24,7 +24,7 @@ import pytest
 
 from autonomy.cli import main
 from autonomy.scenario import Scenario, load_scenario
-from autonomy.sim import CONTACT_M, coast, last_logged_estimate
+from autonomy.sim import coast, last_logged_estimate
 from autonomy.sim_faults import FaultPlan
 from bridge.acoustic.codec import FrameCodec, encode_frame
 from bridge.acoustic.mac import TdmaSchedule
@@ -50,6 +50,7 @@ from vehicle_model import (
 )
 from vehicle_model.acoustic_channel import ChannelConfig, ChannelRunner, LossWindow, VehicleTruth
 from vehicle_model.board import actuator_limits
+from vehicle_model.contacts import CONTACT_M
 from vehicle_model.sensors import Dvl, DvlConfig, Gps, GpsConfig
 from vehicle_model.wire_noise import (
     MAVLINK_MAGIC,

@@ -25,6 +25,14 @@ rudder: from its start the servo is driven to the stuck angle whatever is
 commanded, and holds it.  The actuator frames go on reporting the actual
 angle, as the board's servo feedback would, so the autonomy sees the
 commanded and the actual angle part; nothing in the frame flags the fault.
+
+After every physics step the board watches for contacts
+(:mod:`vehicle_model.contacts`): the hull on or in an obstacle, or another
+hull (``hulls``, as the range finder sees them) nearer than ``CONTACT_M``.
+Each one is a :class:`~bridge.records.ContactFrame` on the wire when it
+begins and again with the once-a-second status while it lasts, and is kept
+(once) in :attr:`EmulatedVehicle.contacts`: the ground truth a scorer
+counts, and what an operator is told.
 """
 
 from __future__ import annotations
@@ -36,7 +44,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bridge.errors import ConfigError
-from bridge.records import ActuatorCommand, ActuatorFrame, DepthState, DepthStateFrame, SensorFrame
+from bridge.records import (
+    CONTACT_REPEAT_S,
+    ActuatorCommand,
+    ActuatorFrame,
+    ContactFrame,
+    DepthState,
+    DepthStateFrame,
+    SensorFrame,
+)
+from vehicle_model.contacts import ContactWatch, quiet_for_s
 from vehicle_model.current import CurrentField
 from vehicle_model.dynamics import saturate_command
 from vehicle_model.hulls import HullsNow
@@ -158,6 +175,11 @@ class EmulatedVehicle:
         self.ahrs = Ahrs(config.ahrs, rngs[1])
         self.gps = Gps(config.gps, config.origin_lat_deg, config.origin_lon_deg, rngs[2])
         self.range_finder = RangeFinder(config.range_finder, world, rngs[3], hulls)
+        self._hulls = hulls
+        self._watch = ContactWatch()
+        self._watch_again_step = 0
+        self.contacts: list[ContactFrame] = []
+        """Every contact so far, as reported (emulator time)."""
         self._periods = {
             "dvl": config.period_steps("dvl", config.dvl.rate_hz),
             "ahrs": config.period_steps("ahrs", config.ahrs.rate_hz),
@@ -165,6 +187,7 @@ class EmulatedVehicle:
             "range_finder": config.period_steps("range_finder", config.range_finder.rate_hz),
             "actuators": config.period_steps("actuators", config.actuator_report_hz),
             "depth_state": config.period_steps("depth_state", config.depth_report_hz),
+            "contacts": config.period_steps("contacts", 1.0 / CONTACT_REPEAT_S),
         }
         self.depth_state = DepthState.SUBMERGED
         self._depth_timer_s = self._depth_duration_s = 0.0
@@ -279,11 +302,27 @@ class EmulatedVehicle:
             cmd = np.array([cmd[0], self._stuck_rad])
         self._x = rk4_step(self._x, cmd, dt, self._k, self.current, t)
         self._step += 1
+        self._watch_contacts()
         if self.depth_state in (DepthState.SURFACING, DepthState.DIVING):
             self._depth_timer_s -= dt
             if self._depth_timer_s <= 1e-9:
                 done = DepthState.SURFACED if self.depth_state is DepthState.SURFACING else DepthState.SUBMERGED
                 self._set_depth_state(done, 0.0)
+
+    def _watch_contacts(self) -> None:
+        # Far from everything, no contact can begin for a while (quiet_for_s): looking at every 50 ms step
+        # was a tenth of a lockstep run's time.
+        if self._step < self._watch_again_step:
+            return
+        n, e = float(self._x[0]), float(self._x[1])
+        clearance = float(self.world.clearance_m([[n, e]])[0]) if len(self.world) else math.inf
+        others = np.empty((0, 4)) if self._hulls is None else self._hulls()
+        near = [(int(h[3]), math.hypot(h[0] - n, h[1] - e)) for h in others if h.shape[0] > 3]
+        for frame in self._watch.update(self.t_s, clearance, near):
+            self.contacts.append(frame)
+            self._pending.append(frame)
+        nearest = min((d for _, d in near), default=math.inf)
+        self._watch_again_step = self._step + max(1, int(quiet_for_s(clearance, nearest) / self.config.dt_s))
 
     def _set_depth_state(self, state: DepthState, duration_s: float) -> None:
         self.depth_state = state
@@ -313,3 +352,5 @@ class EmulatedVehicle:
             out.append(r)
         if self._due("depth_state"):
             out.append(DepthStateFrame(t, self.depth_state))
+        if self._due("contacts"):
+            out.extend(ContactFrame(t, key, depth) for key, depth in self._watch.touching.items())

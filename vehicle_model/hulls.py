@@ -42,14 +42,19 @@ HULL_AXIS_POINTS = 9
 """Discs along the axis: their centres 0.18 m apart, half the hull's radius of overlap."""
 
 HullsNow = Callable[[], FloatArray]
-"""() -> (M, 3) the other hulls in this vehicle's water column now: north (m), east (m), heading (rad)."""
+"""() -> (M, 4) the other hulls in this vehicle's water column now: north (m), east (m), heading (rad) and
+the vehicle's id (the range finder reads the first three; the board's contact watch the id too)."""
 
 
 def hull_discs_ne_m(hulls: FloatArray) -> FloatArray:
-    """(M * HULL_AXIS_POINTS, 2) the disc centres (north, east; m) along each hull's axis, bow to tail."""
+    """(M * HULL_AXIS_POINTS, 2) the disc centres (north, east; m) along each hull's axis, bow to tail.
+
+    ``hulls``: (M, 3) or (M, 4) rows of north, east, heading (and an id, unused here).
+    """
     r = HULL_DIAMETER_M / 2.0
     s = np.linspace(HULL_LENGTH_M / 2.0 - r, -(HULL_LENGTH_M / 2.0 - r), HULL_AXIS_POINTS)
-    h = np.asarray(hulls, dtype=np.float64).reshape(-1, 3)
+    h = np.asarray(hulls, dtype=np.float64)
+    h = h.reshape(-1, h.shape[-1] if h.ndim == 2 else 3)[:, :3]
     n = h[:, 0:1] + np.cos(h[:, 2:3]) * s
     e = h[:, 1:2] + np.sin(h[:, 2:3]) * s
     out: FloatArray = np.column_stack([n.ravel(), e.ravel()])
@@ -61,7 +66,7 @@ def hull_range_m(
 ) -> float:
     """The range (m) of the nearest hull echo in the beam along ``bearing_rad`` (clockwise from north); inf: none.
 
-    ``hulls`` (M, 3) as :data:`HullsNow` gives them.  A disc the origin is
+    ``hulls`` (M, 3) or (M, 4) as :data:`HullsNow` gives them.  A disc the origin is
     inside echoes at 0.
     """
     if len(hulls) == 0:

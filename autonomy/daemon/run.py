@@ -96,6 +96,7 @@ from autonomy.mission import MissionEvent
 from autonomy.parameters import VEHICLE_PARAMETERS, mpc_config
 from autonomy.records import Estimate
 from autonomy.vehicle import VehicleLoop, VehicleTick
+from autonomy.vehicle.board_contacts import ContactReports
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.modem import AcousticModem
@@ -118,7 +119,7 @@ from bridge.mavlink.gcs import (
 )
 from bridge.mavlink.mission import waypoint_mission
 from bridge.mavlink.params import ParameterStore
-from bridge.records import ActuatorCommand, AutonomyHeartbeat, DepthRequest, MissionMode
+from bridge.records import ActuatorCommand, AutonomyHeartbeat, ContactFrame, DepthRequest, MissionMode
 from bridge.transport import UdpTransport
 from vehicle_model import VehicleParams, load_vehicle_params
 from vehicle_model.board import actuator_limits
@@ -328,6 +329,9 @@ class VehicleDaemon:
         self._next_summary = 0.0
         self._next_estimate = 0.0
         self._failsafes_seen = 0
+        self._contacts_seen = 0
+        self.contact_reports = ContactReports()
+        """The board's contacts: taken here before the mission's loop exists, by the loop (given it) after."""
         self._persist_failing = False
         self._saved_key: tuple[object, ...] | None = None
         self._stopped = False
@@ -490,7 +494,9 @@ class VehicleDaemon:
         )
         limits = self.config.failsafe.limits(self.mission.origin_lat_deg, self.mission.origin_lon_deg)
         self._failsafes_seen = 0
-        return VehicleLoop(dataclasses.replace(setup, failsafe=limits), self.board, modem, self.log)
+        return VehicleLoop(
+            dataclasses.replace(setup, failsafe=limits), self.board, modem, self.log, self.contact_reports
+        )
 
     def _resume(self, snapshot: MissionSnapshot) -> None:
         t = self.clock()
@@ -554,6 +560,7 @@ class VehicleDaemon:
             self._wait(t)
         else:
             self._fly(self.loop, t)
+        self._tell_contacts()
         self._note_board()
         self._ground_station(t)
         self._heartbeat(t)
@@ -563,6 +570,9 @@ class VehicleDaemon:
     def _wait(self, t: float) -> None:
         for frame in self.board.poll():
             self._pre_ekf.process(frame)
+            if isinstance(frame, ContactFrame) and self.contact_reports.take(frame):  # in flight, the loop's
+                self.log.log_frame(frame)
+                self._event(LogLevel.ERROR, f"the board reports a {frame.describe()}")
         self.board.send(ActuatorCommand(t, 0.0, 0.0))
         if self._may_start(t) is None:
             self._start()
@@ -594,6 +604,16 @@ class VehicleDaemon:
             severity = mavlink.MAV_SEVERITY_CRITICAL if action.response == "abort" else mavlink.MAV_SEVERITY_WARNING
             self.gcs.say(severity, f"failsafe {action.failsafe}: {action.detail}")
         self._failsafes_seen = len(loop.failsafe_actions)
+
+    def _tell_contacts(self) -> None:
+        """A contact is never silent: the journal, the ground station (CRITICAL) and the count in the status
+        (the flight log has it from whoever took the report: the loop, or the wait before it)."""
+        for frame in self.contact_reports.contacts[self._contacts_seen :]:
+            self.counters["contacts"] += 1
+            text = frame.describe()
+            self.say(f"{text} at {frame.t_s:.1f} s")
+            self.gcs.say(mavlink.MAV_SEVERITY_CRITICAL, text)
+        self._contacts_seen = len(self.contact_reports.contacts)
 
     def _board_silent(self) -> bool:
         """No frame from the board for ``board_silent_s``, counted from the start of this run at the latest:
@@ -655,7 +675,11 @@ class VehicleDaemon:
         else:
             system_status = mavlink.MAV_STATE_STANDBY
         vn, ve = _ground_velocity_ne(est)
-        figures: list[tuple[str, float]] = [("EKF_SIG", est.position_std_m), ("OVERRUNS", float(self.stats.overruns))]
+        figures: list[tuple[str, float]] = [
+            ("EKF_SIG", est.position_std_m),
+            ("OVERRUNS", float(self.stats.overruns)),
+            ("CONTACTS", float(self.counters["contacts"])),
+        ]
         if self.last_tick is not None:
             slot = self.last_tick.slot_ne_m
             figures += [("PROGRESS", self.last_tick.sigma_m), ("SLOT_ERR", math.dist(slot, (est.x_m, est.y_m)))]

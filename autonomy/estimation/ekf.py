@@ -63,6 +63,7 @@ from autonomy.records import Estimate
 from bridge.records import (
     ActuatorFrame,
     AhrsFrame,
+    ContactFrame,
     DepthState,
     DepthStateFrame,
     DvlFrame,
@@ -362,8 +363,8 @@ class NavigationEkf:
             return self._measure(Sensor.AHRS, frame.t_s, z, ahrs_h, ahrs_H, self._R_ahrs, angle_index=0)
         if isinstance(frame, GpsFrame):
             return self._gps(frame)
-        if isinstance(frame, RangeFrame):
-            return False  # range-finder returns are the obstacle mapper's, not the navigator's
+        if isinstance(frame, RangeFrame | ContactFrame):
+            return False  # range-finder returns are the obstacle mapper's, contacts the operator's
         raise TypeError(f"unknown frame type {type(frame).__name__}")
 
     def update_range(self, t_s: float, beacon_ne_m: tuple[float, float], range_m: float, std_m: float) -> bool:

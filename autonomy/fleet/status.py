@@ -17,26 +17,42 @@ What comes back:
 
 Every daemon is asked at once; one that does not answer within the
 timeout is reported so.
+
+Contacts come from the emulators, not the daemons: each emulator appends
+every contact of its vehicle to its ``contacts_file`` (``rasauv emulate``),
+the ground truth, which a daemon that was down or a link that was lost
+cannot hide.  A line that is not a contact record is counted, never fatal.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import select
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, TypeGuard
 
 from autonomy.fleet.plan import Role
 from autonomy.fleet.procs import view
 from autonomy.fleet.state import FleetState
+from bridge.errors import ConfigError
 from bridge.mavlink.dialect import AUTONOMY_COMPONENT_ID, GCS_COMPONENT_ID, mavlink, new_codec
 from bridge.records import MissionMode
 from bridge.transport import UdpAddress, UdpTransport, parse_udp_address
 
-__all__ = ["ProcessStatus", "VehicleReport", "fleet_processes", "format_status", "query_vehicles", "status_dict"]
+__all__ = [
+    "FleetContacts",
+    "ProcessStatus",
+    "VehicleReport",
+    "fleet_contacts",
+    "fleet_processes",
+    "format_status",
+    "query_vehicles",
+    "status_dict",
+]
 
 _WANTED = ("HEARTBEAT", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "SYS_STATUS", "NAMED_VALUE_FLOAT")
 _STATES = {
@@ -188,6 +204,70 @@ def fleet_processes(state: FleetState) -> list[ProcessStatus]:
     return out
 
 
+@dataclass(frozen=True)
+class FleetContacts:
+    """Every contact the emulators recorded, by vehicle, and the lines that were not contact records."""
+
+    by_vehicle: Mapping[int, tuple[Mapping[str, Any], ...]] = field(default_factory=dict)
+    unreadable: int = 0
+
+    @property
+    def total(self) -> int:
+        return sum(len(c) for c in self.by_vehicle.values())
+
+
+def _contact_line(line: str, vehicle_id: int) -> dict[str, Any] | None:
+    """One ``contacts_file`` line as a record, or None if it is not one (of this vehicle)."""
+    try:
+        rec = json.loads(line)
+    except ValueError:
+        return None
+    if not isinstance(rec, dict) or rec.get("vehicle") != vehicle_id:
+        return None
+    t, depth, other = rec.get("t_s"), rec.get("penetration_m"), rec.get("with_vehicle")
+    if not (_finite_number(t) and _finite_number(depth)):
+        return None
+    if not (other is None or (isinstance(other, int) and not isinstance(other, bool))):
+        return None
+    return {"t_s": float(t), "with_vehicle": other, "penetration_m": float(depth), "utc": str(rec.get("utc", ""))}
+
+
+def _finite_number(x: object) -> TypeGuard[float]:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def fleet_contacts(state: FleetState) -> FleetContacts:
+    """Read each emulator's ``contacts_file`` (named by its config); a file not there yet holds none."""
+    from autonomy.emulate import load_emulate_config  # the emulator's schema says where its file is
+
+    by_vehicle: dict[int, tuple[Mapping[str, Any], ...]] = {}
+    unreadable = 0
+    for rec in state.processes:
+        if rec.role is not Role.EMULATOR or rec.vehicle_id is None or rec.config is None:
+            continue
+        try:
+            config, base = load_emulate_config(rec.config)
+            text = (base / config.contacts_file).read_text(encoding="utf-8", errors="replace")
+        except FileNotFoundError:
+            text = ""
+        except (OSError, ConfigError):
+            unreadable += 1
+            continue
+        lines = [ln for ln in text.splitlines() if ln.strip()]
+        found = [c for c in (_contact_line(ln, rec.vehicle_id) for ln in lines) if c is not None]
+        unreadable += len(lines) - len(found)
+        by_vehicle[rec.vehicle_id] = tuple(found)
+    return FleetContacts(by_vehicle, unreadable)
+
+
+def _contacts_cell(contacts: tuple[Mapping[str, Any], ...]) -> str:
+    if not contacts:
+        return "0"
+    last = contacts[-1]
+    what = "an obstacle" if last["with_vehicle"] is None else f"vehicle {last['with_vehicle']}"
+    return f"{len(contacts)} (last: {what}, {last['penetration_m']:.2f} m in, at {last['t_s']:.0f} s)"
+
+
 def _cell(value: object) -> str:
     if value is None:
         return "-"
@@ -212,9 +292,14 @@ def _health(r: VehicleReport) -> str:
 
 
 def format_status(
-    state: FleetState, processes: list[ProcessStatus], reports: Mapping[int, VehicleReport], now_utc: datetime
+    state: FleetState,
+    processes: list[ProcessStatus],
+    reports: Mapping[int, VehicleReport],
+    now_utc: datetime,
+    contacts: FleetContacts | None = None,
 ) -> list[str]:
-    """The table ``fleet status`` prints: processes, then one line per vehicle."""
+    """The table ``fleet status`` prints: processes, then one line per vehicle, then any contacts."""
+    contacts = contacts or FleetContacts()
     t = (now_utc - state.epoch_utc).total_seconds()
     when = f"mission time {t:.0f} s" if t >= 0 else f"mission starts in {-t:.0f} s"
     epoch = state.epoch_utc.astimezone(UTC).isoformat().replace("+00:00", "Z")
@@ -223,20 +308,30 @@ def format_status(
     lines.append(f"  {'process':<{width}}  {'pid':>7}  state")
     for p in processes:
         lines.append(f"  {p.name:<{width}}  {p.pid:>7}  {p.note}")
-    rows = [["vehicle", "mode", "armed", "position (estimate)", "health", "ground station"]]
+    rows = [["vehicle", "mode", "armed", "position (estimate)", "health", "ground station", "contacts"]]
     for vid, r in sorted(reports.items()):
         mode = None if r.mode is None else r.mode.name
-        rows.append([str(vid), _cell(mode), _cell(r.armed), _position(r), _health(r), r.address])
+        touched = _contacts_cell(contacts.by_vehicle[vid]) if vid in contacts.by_vehicle else "-"
+        rows.append([str(vid), _cell(mode), _cell(r.armed), _position(r), _health(r), r.address, touched])
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     for row in rows:
         lines.append("  " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+    if contacts.total:
+        lines.append(f"  CONTACTS: {contacts.total} (the emulators' ground truth)")
+    if contacts.unreadable:
+        lines.append(f"  {contacts.unreadable} line(s) of the emulators' contact files were not contact records")
     return lines
 
 
 def status_dict(
-    state: FleetState, processes: list[ProcessStatus], reports: Mapping[int, VehicleReport], now_utc: datetime
+    state: FleetState,
+    processes: list[ProcessStatus],
+    reports: Mapping[int, VehicleReport],
+    now_utc: datetime,
+    contacts: FleetContacts | None = None,
 ) -> dict[str, Any]:
     """``fleet status --json`` (the keys are a contract)."""
+    contacts = contacts or FleetContacts()
 
     def finite(x: float | None) -> float | None:
         return x if x is not None and math.isfinite(x) else None
@@ -273,7 +368,10 @@ def status_dict(
                 "east_m": finite(r.east_m),
                 "estimator_healthy": r.estimator_healthy,
                 "position_sigma_m": finite(r.position_sigma_m),
+                "contacts": [dict(c) for c in contacts.by_vehicle.get(vid, ())],
             }
             for vid, r in sorted(reports.items())
         ],
+        "contacts": contacts.total,
+        "contact_lines_unreadable": contacts.unreadable,
     }

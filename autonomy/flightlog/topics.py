@@ -29,6 +29,7 @@ from bridge.records import (
     ActuatorFault,
     ActuatorFrame,
     AhrsFrame,
+    ContactFrame,
     DepthStateFrame,
     DvlFrame,
     GpsFrame,
@@ -52,6 +53,7 @@ __all__ = [
     "OBSTACLES",
     "POSE",
     "SENSOR_AHRS",
+    "SENSOR_CONTACT",
     "SENSOR_DEPTH_STATE",
     "SENSOR_DVL",
     "SENSOR_GPS",
@@ -84,6 +86,7 @@ SENSOR_AHRS = "/sensor/ahrs"
 SENSOR_GPS = "/sensor/gps"
 SENSOR_RANGE = "/sensor/range"
 SENSOR_DEPTH_STATE = "/sensor/depth_state"
+SENSOR_CONTACT = "/sensor/contact"
 FIX = "/fix"
 MODE = "/mode"
 OBSTACLES = "/obstacles"
@@ -103,6 +106,7 @@ TOPICS: Mapping[str, JsonSchema] = {
     SENSOR_GPS: s.GPS_FRAME,
     SENSOR_RANGE: s.RANGE_FRAME,
     SENSOR_DEPTH_STATE: s.DEPTH_STATE_FRAME,
+    SENSOR_CONTACT: s.CONTACT_FRAME,
     FIX: s.FOXGLOVE_LOCATION_FIX,
     MODE: s.MODE_CHANGE,
     OBSTACLES: s.FOXGLOVE_SCENE_UPDATE,
@@ -245,6 +249,8 @@ def frame_payload(frame: SensorFrame) -> dict[str, Any]:
             "range_m": frame.range_m,
             "max_range_m": frame.max_range_m,
         }
+    if isinstance(frame, ContactFrame):
+        return {"t_s": frame.t_s, "other_vehicle_id": frame.other_vehicle_id, "penetration_m": frame.penetration_m}
     return {"t_s": frame.t_s, "state": str(frame.state)}
 
 
@@ -255,6 +261,7 @@ _FRAME_TOPICS: dict[type, str] = {
     RangeFrame: SENSOR_RANGE,
     ActuatorFrame: ACTUATORS,
     DepthStateFrame: SENSOR_DEPTH_STATE,
+    ContactFrame: SENSOR_CONTACT,
 }
 
 

@@ -110,6 +110,7 @@ from autonomy.mission.coordinator import MODE_SEQ_MODULO
 from autonomy.obstacles.corridor import LateralShift
 from autonomy.records import Estimate
 from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig
+from autonomy.vehicle.board_contacts import ContactReports
 from autonomy.vehicle.failsafe import (
     FailsafeAction,
     FailsafeKind,
@@ -135,6 +136,7 @@ from bridge.board import BoardWire
 from bridge.records import (
     ActuatorCommand,
     ActuatorFrame,
+    ContactFrame,
     DepthRequest,
     DepthState,
     DepthStateFrame,
@@ -281,7 +283,10 @@ class VehicleLoop:
         board: BoardWire,
         modem: AcousticModem,
         log: VehicleLog | None = None,
+        contact_reports: ContactReports | None = None,
     ) -> None:
+        """``contact_reports``: what the board has reported touched so far (a daemon's, heard before the
+        mission started); None: a fresh record."""
         self.setup = setup
         self.board = board
         self.modem = modem
@@ -357,6 +362,7 @@ class VehicleLoop:
         self.avoid = Avoidance(self.id, AvoidanceConfig(safety_m=setup.safety_distance_m, range_m=setup.range_finder_m))
         self.failsafe = FailsafeMonitor(self.id, setup.failsafe)
         self.failsafe_actions: list[FailsafeAction] = []
+        self.contact_reports = ContactReports() if contact_reports is None else contact_reports
         self._board_last_s: float | None = None
         self._actuator: ActuatorFrame | None = None
         self._acoustic_last_s: float | None = None
@@ -491,7 +497,7 @@ class VehicleLoop:
         return est
 
     def _on_frame(self, frame: SensorFrame) -> None:
-        """What one frame means besides the EKF's update (which it has had): board alive, map, depth, fix."""
+        """What one frame means besides the EKF's update (which it has had): board alive, map, depth, fix, contact."""
         self._board_last_s = self._t
         if isinstance(frame, ActuatorFrame):
             self._actuator = frame
@@ -501,6 +507,13 @@ class VehicleLoop:
             self._on_depth(frame)
         elif isinstance(frame, GpsFrame):
             self._last_fix_t = frame.t_s
+        elif isinstance(frame, ContactFrame) and self.contact_reports.take(frame) and self.log is not None:
+            self.log.log_event(frame.t_s, LogLevel.ERROR, f"the board reports a {frame.describe()}")
+
+    @property
+    def contacts(self) -> list[ContactFrame]:
+        """Every contact the board reported, once each (stamped on this loop's clock)."""
+        return self.contact_reports.contacts
 
     def _on_return(self, frame: RangeFrame) -> None:
         """One ping: a return joins the sweep's run it continues; a run that closes goes to the map or a track.

@@ -46,6 +46,7 @@ from bridge.records import (
     AhrsFrame,
     AutonomyHeartbeat,
     BoardInput,
+    ContactFrame,
     DepthRequest,
     DepthState,
     DepthStateFrame,
@@ -104,6 +105,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
     "GpsQuality": ("HorizontalStd", "FixCrc", _COUNTER, _CRC),
     "RangePing": ("BearingRel", "Range", "MaxRange", "NoReturn", _COUNTER, _CRC),
     "DepthState": ("State", _COUNTER, _CRC),
+    "Contact": ("Other", "Penetration", _COUNTER, _CRC),
 }
 _AUTONOMY_TO_BOARD = frozenset({"ThrusterCommand", "RudderCommand", "DepthRequest", "AutonomyHeartbeat"})
 _BOARD_TO_AUTONOMY = frozenset(_REQUIRED) - _AUTONOMY_TO_BOARD
@@ -567,6 +569,11 @@ class SensorEncoder:
             return [self._sealed("ActuatorStatus", values)]
         if isinstance(frame, DepthStateFrame):
             return [self._sealed("DepthState", {"State": _DEPTH_STATES.index(frame.state)})]
+        if isinstance(frame, ContactFrame):
+            other = 0 if frame.other_vehicle_id is None else frame.other_vehicle_id
+            # The signal's range bounds how far in a contact can be told: deeper is clipped to it, not refused.
+            top = self.codec.wire_range("Contact", "Penetration")[1]
+            return [self._sealed("Contact", {"Other": other, "Penetration": min(frame.penetration_m, top)})]
         raise InputError(f"the CAN wire does not carry {type(frame).__name__}")
 
     def _sealed(self, name: str, values: Mapping[str, float]) -> CanFrame:
@@ -631,6 +638,9 @@ class SensorDecoder:
             record = self._range_ping(v, t_s)
         elif name == "DepthState":
             record = DepthStateFrame(t_s, _DEPTH_STATES[_enum_index(v["State"], len(_DEPTH_STATES), name)])
+        elif name == "Contact":
+            other = int(v["Other"])
+            record = ContactFrame(t_s, None if other == 0 else other, v["Penetration"])
         elif name == "GpsQuality":
             return self._gps_quality(d)
         else:  # pragma: no cover - every board-to-autonomy message is handled above

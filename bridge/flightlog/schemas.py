@@ -23,6 +23,7 @@ __all__ = [
     "ACTUATOR_FRAME",
     "AHRS_FRAME",
     "ALL_SCHEMAS",
+    "CONTACT_FRAME",
     "CONTROL_DECISION",
     "DEPTH_STATE_FRAME",
     "DVL_FRAME",
@@ -240,6 +241,12 @@ RANGE_FRAME = _ours(
 DEPTH_STATE_FRAME = _ours(
     "DepthStateFrame", "The board's depth state: on every change, and once a second", state=_STRING
 )
+CONTACT_FRAME = _ours(
+    "ContactFrame",
+    "The board's report that the hull touched something, once when it began (other_vehicle_id null: an obstacle)",
+    other_vehicle_id={"type": ["integer", "null"]},
+    penetration_m=_NUMBER,
+)
 MODE_CHANGE = _ours(
     "ModeChange",
     "The mission mode or the formation pattern changed",
@@ -282,6 +289,7 @@ ALL_SCHEMAS: tuple[JsonSchema, ...] = (
     GPS_FRAME,
     RANGE_FRAME,
     DEPTH_STATE_FRAME,
+    CONTACT_FRAME,
     MODE_CHANGE,
     ACOUSTIC_FRAME,
     GROUND_COMMAND,

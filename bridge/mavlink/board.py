@@ -43,6 +43,7 @@ from bridge.records import (
     AhrsFrame,
     AutonomyHeartbeat,
     BoardInput,
+    ContactFrame,
     DepthRequest,
     DepthState,
     DepthStateFrame,
@@ -103,6 +104,8 @@ _CONTROL_GROUP: Final = 0
 _NO_RETURN_MARGIN_CM: Final = 100
 """A beam with no return reports max_distance + 1 m (ArduPilot's 'out of range high' convention)."""
 _UINT16_MAX: Final = 0xFFFF
+_MAX_VEHICLE_ID: Final = 255
+"""A MAVLink system id: COLLISION.id names the vehicle touched by its system id (1..255; 0: an obstacle)."""
 _UINT32_MAX: Final = 0xFFFFFFFF
 _UINT64_MAX: Final = 0xFFFFFFFFFFFFFFFF
 _NORM_TOLERANCE: Final = 1e-6
@@ -262,6 +265,19 @@ def frame_to_message(frame: SensorFrame, scale: ActuatorLimits) -> MavMessage:
         return m.MAVLink_named_value_int_message(
             _msec32(frame.t_s), DEPTH_STATE_NAME.encode("ascii"), DEPTH_STATE_CODES[frame.state]
         )
+    if isinstance(frame, ContactFrame):
+        # MAV_COLLISION_SRC_MAVLINK_GPS_GLOBAL_INT: the id is the other vehicle's system id; 0, which
+        # is never a vehicle's, is an obstacle. The contact is now (time 0); the signed horizontal
+        # distance is minus how far in.
+        return m.MAVLink_collision_message(
+            m.MAV_COLLISION_SRC_MAVLINK_GPS_GLOBAL_INT,
+            0 if frame.other_vehicle_id is None else frame.other_vehicle_id,
+            m.MAV_COLLISION_ACTION_REPORT,
+            m.MAV_COLLISION_THREAT_LEVEL_HIGH,
+            0.0,
+            0.0,
+            -frame.penetration_m,
+        )
     raise InputError(f"frame_to_message: not a sensor frame: {type(frame).__name__}")
 
 
@@ -312,7 +328,21 @@ def message_to_frame(msg: MavMessage, scale: ActuatorLimits, t_s: float) -> Sens
         if state is None:
             raise BoardDecodeError("range", f"{DEPTH_STATE_NAME} = {msg.value}")
         return DepthStateFrame(t_s, state)
+    if kind == "COLLISION":
+        return _contact_frame(msg, t_s)
     raise BoardDecodeError("unexpected", f"{kind} is not a board frame")
+
+
+def _contact_frame(msg: MavMessage, t_s: float) -> ContactFrame:
+    if int(msg.src) != mavlink.MAV_COLLISION_SRC_MAVLINK_GPS_GLOBAL_INT:
+        raise BoardDecodeError("range", f"COLLISION.src = {msg.src}: expected MAVLINK_GPS_GLOBAL_INT")
+    other = int(msg.id)
+    if other > _MAX_VEHICLE_ID:
+        raise BoardDecodeError("range", f"COLLISION.id = {other} is not a system id")
+    delta = float(msg.horizontal_minimum_delta)
+    if not (math.isfinite(delta) and delta <= 0.0):
+        raise BoardDecodeError("range", f"COLLISION.horizontal_minimum_delta = {delta}: a contact is <= 0 m")
+    return ContactFrame(t_s, None if other == 0 else other, -delta)
 
 
 def _range_frame(msg: MavMessage, t_s: float) -> RangeFrame:
