@@ -272,7 +272,8 @@ def test_a_contact_the_board_reports_is_critical_at_the_ground_station_and_count
     assert (mavlink.MAV_SEVERITY_CRITICAL, "CONTACT with vehicle 2, 0.30 m in") in texts, texts
     assert harness.said("CONTACT with vehicle 2, 0.30 m in at ")
     assert harness.daemon.counters["contacts"] == 1
-    assert dict(harness.daemon.vehicle_status(harness.daemon.clock()).figures)["CONTACTS"] == 1.0
+    status = harness.daemon.vehicle_status(harness.daemon.clock())
+    assert dict(status.figures)["CONTACTS"] == 1.0 and status.system_status == mavlink.MAV_STATE_CRITICAL
     assert harness.mode() is MissionMode.LOITER, "a contact is told, not a fault the mission stops for"
 
 

@@ -311,7 +311,8 @@ def test_status_shows_each_vehicles_contacts_from_its_emulators_file_and_exits_1
         '"penetration_m": 0.31}\n'
         "not json\n"
         '{"t_s": "soon", "vehicle": 2, "with_vehicle": 1, "penetration_m": 0.2}\n'
-        '{"t_s": 230.0, "vehicle": 2, "with_vehicle": 3, "penetration_m": 0.12}\n'
+        '{"utc": "2026-06-01T09:03:50.250+00:00", "t_s": 231.7, "vehicle": 2, "with_vehicle": 3, '
+        '"penetration_m": 0.12}\n'
     )
     record = _record("emulator-2", Role.EMULATOR, 2**22 + 12346, ["nothing"])
     record = record.model_copy(update={"vehicle_id": 2, "config": str(config)})
@@ -321,7 +322,7 @@ def test_status_shows_each_vehicles_contacts_from_its_emulators_file_and_exits_1
     assert contacts.total == 2 and contacts.unreadable == 2
     reports = query_vehicles(state.ground_stations, timeout_s=0.5)
     text = "\n".join(format_status(state, fleet_processes(state), reports, NOW, contacts))
-    assert "2 (last: vehicle 3, 0.12 m in, at 230 s)" in text and "CONTACTS: 2" in text, text
+    assert "2 (last: vehicle 3, 0.12 m in, at 230 s)" in text and "CONTACTS: 2" in text, "in mission time"
     assert "2 line(s) of the emulators' contact files were not contact records" in text
     assert main(["fleet", "status", "--dir", str(tmp_path), "--timeout", "0.5", "--json"]) == 1
     data = json.loads(capsys.readouterr().out)

@@ -668,7 +668,9 @@ class VehicleDaemon:
             seq = self.loop.resume_point()[0] + 1
         else:
             est, health, mode, seq = self._pre_ekf.estimate(), self._pre_ekf.health(), MissionMode.IDLE, 0
-        if mode is MissionMode.ABORT or health is Health.FAILED:
+        if mode is MissionMode.ABORT or health is Health.FAILED or self.counters["contacts"]:
+            # After a contact the hull may be damaged: the state every ground station shows says so for good,
+            # to one that connects later too (the STATUSTEXT went to whoever listened then).
             system_status = mavlink.MAV_STATE_CRITICAL
         elif self.armed and mode in _RUNNING:
             system_status = mavlink.MAV_STATE_ACTIVE

@@ -260,12 +260,18 @@ def fleet_contacts(state: FleetState) -> FleetContacts:
     return FleetContacts(by_vehicle, unreadable)
 
 
-def _contacts_cell(contacts: tuple[Mapping[str, Any], ...]) -> str:
+def _contacts_cell(contacts: tuple[Mapping[str, Any], ...], epoch_utc: datetime) -> str:
+    """``2 (last: vehicle 3, 0.12 m in, at 230 s)``: when, in mission time (from the record's UTC; the
+    emulator's own clock started with its process, the mission's at the epoch)."""
     if not contacts:
         return "0"
     last = contacts[-1]
     what = "an obstacle" if last["with_vehicle"] is None else f"vehicle {last['with_vehicle']}"
-    return f"{len(contacts)} (last: {what}, {last['penetration_m']:.2f} m in, at {last['t_s']:.0f} s)"
+    try:
+        when = f"{(datetime.fromisoformat(last['utc']) - epoch_utc).total_seconds():.0f} s"
+    except (TypeError, ValueError):
+        when = f"{last['t_s']:.0f} s of its emulator"
+    return f"{len(contacts)} (last: {what}, {last['penetration_m']:.2f} m in, at {when})"
 
 
 def _cell(value: object) -> str:
@@ -311,7 +317,7 @@ def format_status(
     rows = [["vehicle", "mode", "armed", "position (estimate)", "health", "ground station", "contacts"]]
     for vid, r in sorted(reports.items()):
         mode = None if r.mode is None else r.mode.name
-        touched = _contacts_cell(contacts.by_vehicle[vid]) if vid in contacts.by_vehicle else "-"
+        touched = _contacts_cell(contacts.by_vehicle[vid], state.epoch_utc) if vid in contacts.by_vehicle else "-"
         rows.append([str(vid), _cell(mode), _cell(r.armed), _position(r), _health(r), r.address, touched])
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     for row in rows:
