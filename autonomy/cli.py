@@ -1107,6 +1107,18 @@ def _cmd_fleet_status(args: argparse.Namespace) -> int:
     return 0 if healthy else 1
 
 
+def _cmd_fleet_report(args: argparse.Namespace) -> int:
+    from autonomy.fleet.report import fleet_report, format_report
+
+    summary = fleet_report(_fleet_dir(args))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        for line in format_report(summary):
+            print(line)
+    return 0 if summary["expect_ok"] else 1
+
+
 def _add_fleet_parsers(sub: _Subparsers) -> None:
     fleet = sub.add_parser(
         "fleet", help="a fleet on this machine: channel, emulators and daemons as processes on loopback"
@@ -1159,6 +1171,14 @@ def _add_fleet_parsers(sub: _Subparsers) -> None:
         help="how long to wait for the vehicles' answers, 0.5 to 60 s (default 3)",
     )
     status.set_defaults(func=_cmd_fleet_status)
+    report = fsub.add_parser(
+        "report",
+        help="score a fleet run from its files as `rasauv sim` scores one: the emulators' truth logs and the "
+        "vehicles' flight logs; exit 1 when the scenario's [expect] fails, a vehicle aborted or touched anything",
+    )
+    report.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
+    report.add_argument("--json", action="store_true", help="print the summary as JSON")
+    report.set_defaults(func=_cmd_fleet_report)
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:

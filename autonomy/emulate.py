@@ -27,6 +27,7 @@ The config file (paths in it are relative to the file)::
     # state_dir = "state"                           # where the parameter file lives
 
     # contacts_file = "contacts.jsonl"              # every contact, one JSON line each (the ground truth)
+    # truth_log = "truth.mcap"                      # where the vehicle really was, 10 Hz (fleet report)
 
     # [truth]                                       # optional: the true state for `rasauv channel`
     # fleet = "loopback"
@@ -81,7 +82,7 @@ from autonomy.parameters import VEHICLE_PARAMETERS
 from autonomy.scenario import load_scenario
 from bridge.acoustic.transport import open_zenoh_session
 from bridge.board import BoardSideWire, CanBusConfig, MavlinkWireConfig
-from bridge.errors import ConfigError
+from bridge.errors import ConfigError, RasauvError
 from bridge.mavlink.board import MavlinkBoardSide, udp_transport
 from bridge.mavlink.dialect import mavlink
 from bridge.mavlink.gcs import (
@@ -104,6 +105,7 @@ from vehicle_model.board import EmulatedBoard, actuator_limits
 from vehicle_model.hulls import HullsNow
 from vehicle_model.params import DEFAULT_VEHICLE_FILE
 from vehicle_model.truth_feed import TruthFeedConfig, TruthPublisher, TruthSample, TruthSubscriber, TruthTable
+from vehicle_model.truth_log import TruthLog
 
 __all__ = ["EXAMPLE_EMULATE_CONFIG", "EmulateConfig", "EmulatedProcess", "load_emulate_config", "run_realtime"]
 
@@ -139,6 +141,8 @@ class EmulateConfig(FileSection):
     truth: TruthFeedConfig | None = None
     contacts_file: str = "contacts.jsonl"
     """Every contact, one JSON line each; relative to the config file."""
+    truth_log: str | None = None
+    """Where to write the truth log (vehicle_model/truth_log.py; relative to the config file); None: none."""
 
     @model_validator(mode="after")
     def _truth_in_real_time(self) -> EmulateConfig:
@@ -217,6 +221,10 @@ class EmulatedProcess:
     truth: TruthPublisher | None = None
     hulls: TruthSubscriber | None = None
     """The other emulators' true states, for the range finder (on ``truth``'s session)."""
+    truth_log: TruthLog | None = None
+    wall_s: Callable[[], float] = time.time
+    """UTC, for the truth log (the fleet's processes share no other clock)."""
+    _logged_contacts: int = 0
 
     def step(self, t_s: float) -> None:
         self.board.step(t_s)
@@ -224,8 +232,18 @@ class EmulatedProcess:
             self.reporter.step(t_s)
         if self.truth is not None:
             self.truth.step(t_s)
+        if self.truth_log is not None:
+            emulator, utc = self.board.emulator, self.wall_s()
+            s = emulator.state
+            pose = (s.x_m, s.y_m, s.psi_rad)
+            self.truth_log.state(utc, t_s, pose, emulator.nominal_depth_m, emulator.depth_state)
+            for frame in emulator.contacts[self._logged_contacts :]:
+                self.truth_log.contact(utc, frame)
+            self._logged_contacts = len(emulator.contacts)
 
     def close(self) -> None:
+        if self.truth_log is not None:
+            self.truth_log.close()
         self.board.close()
         if self.reporter is not None:
             self.reporter.link.close()
@@ -289,7 +307,8 @@ class EmulatedProcess:
             truth = _truth_publisher(config.truth, base, config.vehicle_id, emulator)
             if hulls is not None:
                 seen = TruthSubscriber(truth.session, config.truth.fleet, hulls)
-        return cls(board, tuple(wires), config.time_factor, reporter, truth, seen)
+        truth_log = None if config.truth_log is None else _open_truth_log(base / config.truth_log, config.vehicle_id)
+        return cls(board, tuple(wires), config.time_factor, reporter, truth, seen, truth_log)
 
     def endpoints(self) -> list[str]:
         """Where each wire listens, for the people and the tests that connect to it."""
@@ -305,6 +324,13 @@ class EmulatedProcess:
         if self.truth is not None:
             out.append(f"true state on Zenoh {self.truth.key} at {1.0 / self.truth.period_s:g} Hz (for the channel)")
         return out
+
+
+def _open_truth_log(path: Path, vehicle_id: int) -> TruthLog:
+    try:
+        return TruthLog(path, vehicle_id)
+    except RasauvError as exc:  # a directory that is not there, a disk that is full: said at start, not later
+        raise ConfigError(f"truth_log: {exc}") from None
 
 
 def _truth_publisher(config: TruthFeedConfig, base: Path, vehicle_id: int, emulator: EmulatedVehicle) -> TruthPublisher:

@@ -44,6 +44,14 @@ from autonomy.estimation.process import BIAS, CE, CN, N_STATES, PSI, R, U, V, X,
 from autonomy.flightlog.topics import ESTIMATE, LogLevel, VehicleLog
 from autonomy.formation import Pattern
 from autonomy.lookup.tables import LookupTables
+from autonomy.metrics import (
+    closest_pair,
+    contact_count,
+    expect_failures,
+    nearest_rock,
+    reached_on_path,
+    truth_figures,
+)
 from autonomy.records import CircleObstacle, Estimate
 from autonomy.scenario import CircleObstacleSection, DaemonCrashFault, PolygonObstacleSection, Scenario
 from autonomy.sim_faults import FaultPlan
@@ -80,8 +88,6 @@ __all__ = ["SimResult", "run_scenario"]
 
 PHYSICS_DT_S = 0.05
 CONTROL_EVERY = 2  # physics steps per control tick: 10 Hz
-GOAL_RADIUS_M = 50.0
-"""'Near the last waypoint', for the track's nearest point on the path: the formation's extent, with room."""
 
 
 @dataclass
@@ -765,16 +771,10 @@ def _contacts(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
     return sorted(out, key=lambda c: (c["t_s"], c["vehicle"]))
 
 
-def _contact_count(vehicles: list[_Vehicle]) -> int:
-    """Contacts as the boards reported them: each with an obstacle, and each of a pair once.
-
-    Both boards of a pair report its contact; a board steps its physics before the next one has, so a
-    graze one catches the other may miss: each pair counts the larger of its two boards' counts.
-    """
-    rocks = sum(c.other_vehicle_id is None for v in vehicles for c in v.emulator.contacts)
-    seen = Counter((v.vid, c.other_vehicle_id) for v in vehicles for c in v.emulator.contacts if c.other_vehicle_id)
-    pairs = {tuple(sorted(k)) for k in seen}
-    return rocks + sum(max(seen[(a, b)], seen[(b, a)]) for a, b in pairs)
+def _track(v: _Vehicle) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(T,) times and (T, 2) true north-east positions of every tick."""
+    a = np.array(v.truth, dtype=np.float64).reshape(-1, 3)
+    return a[:, 0], a[:, 1:]
 
 
 def _reached(v: _Vehicle, goal: Sequence[float]) -> bool:
@@ -790,15 +790,8 @@ def _reached(v: _Vehicle, goal: Sequence[float]) -> bool:
     if v.loop is None or v.loop.mode is not MissionMode.RECOVERY:
         return False
     path_modes = (MissionMode.A, MissionMode.B, MissionMode.C)
-    on_path = [i for i, tick in enumerate(v.ticks) if tick is not None and tick.mode in path_modes]
-    if not on_path:
-        return False
-    return min(math.hypot(v.truth[i][1] - goal[0], v.truth[i][2] - goal[1]) for i in on_path) < GOAL_RADIUS_M
-
-
-def _is_subsequence(wanted: Sequence[str], seen: Sequence[str]) -> bool:
-    it = iter(seen)
-    return all(any(m == w for m in it) for w in wanted)
+    on_path = [v.truth[i][1:] for i, tick in enumerate(v.ticks) if tick is not None and tick.mode in path_modes]
+    return reached_on_path(np.array(on_path, dtype=np.float64).reshape(-1, 2), goal)
 
 
 def _summary(
@@ -806,21 +799,21 @@ def _summary(
 ) -> dict[str, Any]:
     world = scenario.world()
     goal = scenario.path.waypoints[-1]
-    clearance = math.inf
-    nearest_rock: dict[str, Any] | None = None
     contacts = _contacts(vehicles)
-    collisions = _contact_count(vehicles)
+    collisions = contact_count({v.vid: v.emulator.contacts for v in vehicles})
+    tracks = {v.vid: _track(v) for v in vehicles}
+    clearance, rock_at = nearest_rock(world, tracks)
+    n = min(len(v.truth) for v in vehicles)
+    separation, nearest_pair = closest_pair(
+        tracks[vehicles[0].vid][0][:n],
+        [v.vid for v in vehicles],
+        np.stack([tracks[v.vid][1][:n] for v in vehicles]),
+        np.array([v.depth_m[:n] for v in vehicles], dtype=np.float64),
+    )
     ekf_err: list[float] = []
     slot_err: list[float] = []
     steps_ms: list[float] = []
     for v in vehicles:
-        pts = np.array([(x, y) for _, x, y in v.truth])
-        if len(world) and pts.size:
-            c = world.clearance_m(pts)
-            k = int(np.argmin(c))
-            if c[k] < clearance:
-                clearance = float(c[k])
-                nearest_rock = {"t_s": v.truth[k][0], "vehicle": v.vid, "at_ne_m": [float(pts[k, 0]), float(pts[k, 1])]}
         for tick, (_, x, y) in zip(v.ticks, v.truth, strict=True):
             if tick is None:
                 continue  # its daemon was down: no estimate, no slot, no decision
@@ -829,28 +822,17 @@ def _summary(
                 slot_err.append(math.hypot(tick.slot_ne_m[0] - x, tick.slot_ne_m[1] - y))
             if tick.decision is not None and tick.decision.relooked:
                 steps_ms.append(tick.decision.compute_ms)
-    separation = math.inf
-    nearest_pair: dict[str, Any] | None = None
     formation_err: list[float] = []
-    n = min(len(v.truth) for v in vehicles)
     for i in range(n):
         for a in range(len(vehicles)):
             for b in range(a + 1, len(vehicles)):
                 va, vb = vehicles[a], vehicles[b]
-                _, xa, ya = va.truth[i]
-                _, xb, yb = vb.truth[i]
-                if abs(va.depth_m[i] - vb.depth_m[i]) >= VERTICAL_CLEAR_M:
-                    continue  # one above the other: they pass
-                d = math.hypot(xa - xb, ya - yb)
-                if d < separation:
-                    separation = d
-                    nearest_pair = {
-                        "t_s": va.truth[i][0],
-                        "vehicles": [va.vid, vb.vid],
-                        "at_ne_m": [[xa, ya], [xb, yb]],
-                    }
                 ta, tb = va.ticks[i], vb.ticks[i]
+                if abs(va.depth_m[i] - vb.depth_m[i]) >= VERTICAL_CLEAR_M:
+                    continue  # one above the other: no formation to keep
                 if ta is not None and tb is not None and ta.mode is MissionMode.A and tb.mode is MissionMode.A:
+                    _, xa, ya = va.truth[i]
+                    _, xb, yb = vb.truth[i]
                     dx = (xa - xb) - (ta.slot_ne_m[0] - tb.slot_ne_m[0])
                     dy = (ya - yb) - (ta.slot_ne_m[1] - tb.slot_ne_m[1])
                     formation_err.append(math.hypot(dx, dy))
@@ -863,14 +845,7 @@ def _summary(
         "sim_time_s": sim_t,
         "wall_time_s": wall_s,
         "speedup": sim_t / wall_s if wall_s > 0 else None,
-        "reached_goal": reached,
-        "collisions": collisions,
-        "contacts": contacts,
-        "min_clearance_m": clearance if math.isfinite(clearance) else None,
-        "min_separation_m": separation if math.isfinite(separation) else None,
-        # Where and when: the first thing anyone asks of a run that came too close (true positions).
-        "min_clearance_at": nearest_rock,
-        "min_separation_at": nearest_pair,
+        **truth_figures(reached, collisions, contacts, (clearance, rock_at), (separation, nearest_pair)),
         "cross_track_rms_m": rms_or_none(slot_err),
         "formation_error_rms_m": rms_or_none(formation_err),
         "ekf_position_rms_m": rms_or_none(ekf_err),
@@ -903,17 +878,9 @@ def _summary(
             "lost": {k.split(".", 1)[1]: c for k, c in acoustic.items() if k.startswith("lost.")},
         },
     }
-    failures = []
-    expect = scenario.expect
-    if expect.reach_goal is not None and expect.reach_goal != reached:
-        failures.append(f"reach_goal: expected {expect.reach_goal}, got {reached}")
-    if expect.mode_subsequence is not None and not _is_subsequence(expect.mode_subsequence, [m["mode"] for m in trace]):
-        failures.append(f"mode_subsequence: expected {expect.mode_subsequence} in {[m['mode'] for m in trace]}")
-    clearance_m = summary["min_clearance_m"]
-    if expect.min_clearance_m is not None and clearance_m is not None and clearance_m < expect.min_clearance_m:
-        failures.append(f"min_clearance_m: expected >= {expect.min_clearance_m}, got {clearance_m:.2f}")
-    if collisions:
-        failures.append(f"collisions: {collisions}")
+    failures = expect_failures(
+        scenario.expect, reached, [m["mode"] for m in trace], summary["min_clearance_m"], collisions
+    )
     summary["expect_ok"] = not failures
     summary["expect_failures"] = failures
     return summary

@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autonomy.emulate import EmulatedProcess, _announcing, load_emulate_config, run_realtime
@@ -21,6 +22,7 @@ from bridge.records import ActuatorCommand, ActuatorFrame, AhrsFrame
 from bridge.transport import UdpAddress, UdpTransport, parse_udp_address
 from vehicle_model import load_vehicle_params
 from vehicle_model.board import actuator_limits
+from vehicle_model.truth_log import read_truth_log
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "config" / "scenarios" / "paper-fig6.toml"
@@ -93,16 +95,18 @@ def test_emulate_process_streams_sensors_obeys_commands_and_stops_on_sigterm(tmp
             proc.wait()
 
 
-def _inside_a_rock(tmp_path: Path) -> tuple[EmulatedProcess, Path, list[float]]:
+def _inside_a_rock(tmp_path: Path, extra: str = "") -> tuple[EmulatedProcess, Path, list[float]]:
     """Vehicle 1 of paper-fig6 launched inside a rock 1 m across: in contact from its first step."""
     rock = '[[obstacles]]\nkind = "circle"\ncenter = [-5.0, 0.0]\nradius_m = 1.0\n\n[[obstacles]]   # O1'
     scenario = tmp_path / "inside-a-rock.toml"
     scenario.write_text(SCENARIO.read_text().replace("[[obstacles]]   # O1", rock, 1))
     path = tmp_path / "emulate.toml"
-    path.write_text(f'vehicle_id = 1\nscenario = "{scenario}"\n[board.mavlink]\nbind = "127.0.0.1:0"\n')
+    path.write_text(f'vehicle_id = 1\nscenario = "{scenario}"\n{extra}[board.mavlink]\nbind = "127.0.0.1:0"\n')
     config, base = load_emulate_config(path)
     t = [0.0]
-    return EmulatedProcess.from_config(config, base, lambda: t[0]), base, t
+    process = EmulatedProcess.from_config(config, base, lambda: t[0])
+    process.wall_s = lambda: 1.8e9 + t[0]
+    return process, base, t
 
 
 def _two_seconds(step: Callable[[float], None], t: list[float]) -> None:
@@ -135,3 +139,17 @@ def test_a_contacts_file_that_cannot_be_written_is_said_once_and_the_board_goes_
         process.close()
     assert sum(line.startswith("cannot record contacts in") for line in said) == 1
     assert process.board.emulator.t_s == pytest.approx(2.0), "the board stepped on"
+
+
+def test_the_truth_log_has_the_true_track_at_10_hz_on_utc_and_every_contact(tmp_path: Path) -> None:
+    process, base, t = _inside_a_rock(tmp_path, 'truth_log = "truth.mcap"\n')
+    try:
+        _two_seconds(process.step, t)
+    finally:
+        process.close()
+    track = read_truth_log(base / "truth.mcap")
+    assert len(track.utc_s) == 20 and track.utc_s[0] == pytest.approx(1.8e9 + 0.05)
+    assert np.diff(track.utc_s) == pytest.approx(np.full(19, 0.1), abs=1e-5)
+    assert track.north_m[0] == pytest.approx(-5.0, abs=0.01) and track.depth_m[0] == 10.0
+    ((utc, contact),) = track.contacts
+    assert utc == pytest.approx(1.8e9 + 0.05) and contact.other_vehicle_id is None

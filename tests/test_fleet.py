@@ -553,6 +553,22 @@ def test_every_flight_log_reads_back_and_the_killed_one_ends_within_a_second_of_
 
 
 @pytest.mark.slow
+def test_report_scores_the_run_from_the_truth_logs_and_the_flight_logs(flight: Flight) -> None:
+    report = _cli("fleet", "report", "--dir", str(flight.directory), "--json")
+    assert report.returncode == 1, "a minute of the paper's mission reaches no goal"
+    summary = json.loads(report.stdout)
+    assert summary["problems"] == [], "the killed daemon's torn log is read too"
+    assert summary["expect_failures"] == ["reach_goal: expected True, got False"]
+    assert summary["collisions"] == 0 and summary["contacts"] == [] and summary["aborts"] == 0
+    assert summary["sim_time_s"] > FLEET_S - 25.0, "the truth covers the mission since the epoch"
+    assert summary["min_separation_m"] > 3.0 and summary["min_clearance_m"] > 20.0
+    assert summary["ekf_position_rms_m"] < 5.0, "the estimates line up with the truth on the mission clock"
+    assert [m["mode"] for m in summary["mode_trace"]][:1] == ["LOITER"]
+    restarted = summary["vehicles"][str(KILLED)]
+    assert len(restarted["logs"]) == 2 and restarted["controller"]["steps"] > 100
+
+
+@pytest.mark.slow
 def test_a_process_that_cannot_start_fails_up_naming_it_and_its_log_and_nothing_is_left_running(
     tmp_path: Path,
 ) -> None:

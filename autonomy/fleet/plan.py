@@ -8,6 +8,8 @@ archived as a whole::
     scenario.toml           the scenario flown (a copy, less the vehicles --vehicles leaves out)
     logs/<process>.log      each process's stderr (and stdout): channel, emulator-<id>, daemon-<id>
     vehicle-<id>/emulate.toml   the emulated vehicle: board on UDP, true state for the channel ([truth])
+    vehicle-<id>/truth.mcap     where the vehicle really was, and its contacts (the emulator's truth log)
+    vehicle-<id>/contacts.jsonl every contact the emulator saw (written on the first)
     vehicle-<id>/daemon.toml    the vehicle's daemon: board, ground station, acoustic link, mission
     vehicle-<id>/log/       the daemon's MCAP flight logs
     vehicle-<id>/state/     the daemon's mission snapshot (a restarted daemon resumes from it)
@@ -402,6 +404,9 @@ def emulator_config_text(plan: FleetPlan, vehicle_id: int) -> str:
 # `rasauv emulate --config {plan.emulator_config(vehicle_id)}`; schema: autonomy/emulate.py.
 vehicle_id = {vehicle_id}
 scenario = "../scenario.toml"
+# The emulation layer's ground truth, for `fleet status` and `fleet report` (no daemon reads them).
+contacts_file = "contacts.jsonl"
+truth_log = "truth.mcap"
 
 # The daemon's board link talks to it.
 [board.mavlink]

@@ -36,6 +36,7 @@ __all__ = [
     "GROUND_COMMAND",
     "MODE_CHANGE",
     "RANGE_FRAME",
+    "TRUTH_STATE",
     "JsonSchema",
 ]
 
@@ -247,6 +248,16 @@ CONTACT_FRAME = _ours(
     other_vehicle_id={"type": ["integer", "null"]},
     penetration_m=_NUMBER,
 )
+TRUTH_STATE = _ours(
+    "TruthState",
+    "The emulated vehicle's true state (the emulation layer's, for scoring; no vehicle reads it)",
+    utc_s=_NUMBER,
+    north_m=_NUMBER,
+    east_m=_NUMBER,
+    heading_rad=_NUMBER,
+    depth_m=_NUMBER,
+    depth_state=_STRING,
+)
 MODE_CHANGE = _ours(
     "ModeChange",
     "The mission mode or the formation pattern changed",
@@ -290,6 +301,7 @@ ALL_SCHEMAS: tuple[JsonSchema, ...] = (
     RANGE_FRAME,
     DEPTH_STATE_FRAME,
     CONTACT_FRAME,
+    TRUTH_STATE,
     MODE_CHANGE,
     ACOUSTIC_FRAME,
     GROUND_COMMAND,
