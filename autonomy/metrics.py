@@ -5,7 +5,8 @@
 (:mod:`autonomy.fleet.report`).  Both hand these functions the same things:
 each vehicle's true track, its contacts as its board reported them, its mode
 changes, and the scenario's ``[expect]``.  Pure functions, metres and
-seconds.
+seconds; and the small statistics every figure is made with (the
+benchmarks' too: this module is below the simulator and the benchmarks both).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from autonomy.scenario import ExpectSection
 from bridge.records import ContactFrame
@@ -29,8 +30,11 @@ __all__ = [
     "contact_count",
     "expect_failures",
     "is_subsequence",
+    "nearest_rank_percentile",
     "nearest_rock",
+    "percentile_or_none",
     "reached_on_path",
+    "rms_or_none",
     "truth_figures",
 ]
 
@@ -38,6 +42,30 @@ FloatArray = NDArray[np.float64]
 
 GOAL_RADIUS_M = 50.0
 """'Near the last waypoint', for the track's nearest point on the path: the formation's extent, with room."""
+
+
+def nearest_rank_percentile(values: Sequence[float], q: float) -> float:
+    """The sample at rank round(q (n - 1)) of the sorted values, q in [0, 1]; NaN for no values.
+
+    A measured value, never an interpolation between two: a p99 of latencies
+    is a latency that happened.
+    """
+    if not values:
+        return math.nan
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def rms_or_none(values: ArrayLike) -> float | None:
+    """sqrt(mean(x^2)); None for no values (a figure that cannot be computed, not a zero)."""
+    x = np.asarray(values, dtype=np.float64)
+    return float(np.sqrt(np.mean(x * x))) if x.size else None
+
+
+def percentile_or_none(values: ArrayLike, q_percent: float) -> float | None:
+    """numpy's (interpolated) percentile, q in [0, 100]; None for no values."""
+    x = np.asarray(values, dtype=np.float64)
+    return float(np.percentile(x, q_percent)) if x.size else None
 
 
 def contact_count(contacts: Mapping[int, Sequence[ContactFrame]]) -> int:

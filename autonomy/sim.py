@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from autonomy.bench.stats import percentile_or_none, rms_or_none
 from autonomy.control.types import Relaxation
 from autonomy.daemon.resume import resume_loop, take_snapshot
 from autonomy.daemon.state import MissionSnapshot, load_snapshot, save_snapshot
@@ -49,7 +48,9 @@ from autonomy.metrics import (
     contact_count,
     expect_failures,
     nearest_rock,
+    percentile_or_none,
     reached_on_path,
+    rms_or_none,
     truth_figures,
 )
 from autonomy.records import CircleObstacle, Estimate
@@ -771,6 +772,22 @@ def _contacts(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
     return sorted(out, key=lambda c: (c["t_s"], c["vehicle"]))
 
 
+def _stage_ms(vehicles: list[_Vehicle]) -> dict[str, dict[str, float | None]]:
+    """Each stage of the loop's tick (autonomy/vehicle/timing.py), the worst vehicle's p99 and max (ms of this
+    machine's wall clock: what a vehicle computer would spend, not when anything happened)."""
+    out: dict[str, dict[str, float | None]] = {}
+    for v in vehicles:
+        if v.loop is None:
+            continue
+        for stage, f in v.loop.stage_times.figures().items():
+            cell = out.setdefault(stage, {"p99": None, "max": None})
+            for key, figure in (("p99", f["p99_ms"]), ("max", f["max_ms"])):
+                held = cell[key]
+                if figure is not None:
+                    cell[key] = figure if held is None else max(held, figure)
+    return out
+
+
 def _track(v: _Vehicle) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(T,) times and (T, 2) true north-east positions of every tick."""
     a = np.array(v.truth, dtype=np.float64).reshape(-1, 3)
@@ -865,6 +882,7 @@ def _summary(
         ],
         "final_modes": {str(v.vid): None if v.loop is None else v.loop.mode.name for v in vehicles},
         **_robustness(vehicles),
+        "stage_ms": _stage_ms(vehicles),
         "mpc_step_ms": {
             "p50": percentile_or_none(steps_ms, 50),
             "p99": percentile_or_none(steps_ms, 99),

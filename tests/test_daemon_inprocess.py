@@ -23,6 +23,7 @@ import pytest
 from autonomy.daemon.config import load_daemon_config
 from autonomy.daemon.run import VehicleDaemon
 from autonomy.emulate import EmulatedProcess, load_emulate_config
+from autonomy.vehicle.timing import STAGES
 from bridge.mavlink.dialect import AUTONOMY_COMPONENT_ID, GCS_COMPONENT_ID, mavlink, new_codec
 from bridge.records import ActuatorCommand, ContactFrame, DepthState, MissionMode
 from bridge.transport import UdpAddress, UdpTransport
@@ -283,6 +284,28 @@ def test_a_contact_at_launch_before_the_autonomy_listens_is_told_from_the_boards
     harness.run(2.0)
     assert harness.said("CONTACT with an obstacle"), harness.lines
     assert harness.daemon.counters["contacts"] == 1, "the repeats while it lasts are the same contact"
+
+
+def test_every_stage_of_the_tick_is_timed_and_a_late_tick_is_charged_to_one(harness: Harness) -> None:
+    harness.run(2.0)
+    daemon = harness.daemon
+    figures = daemon.stage_figures()
+    assert list(figures) == list(STAGES), "the loop's stages and the daemon's own, in the order a tick runs them"
+    assert all(f["ticks"] >= 40 and f["max_ms"] >= f["p99_ms"] >= 0.0 for f in figures.values()), figures
+    daemon.overran()
+    assert daemon.stats.overruns == 1 and sum(f["overruns"] for f in daemon.stage_figures().values()) == 1
+    assert dict(daemon.vehicle_status(daemon.clock()).figures)["CTRL_MAX"] == figures["controller"]["max_ms"]
+
+
+def test_the_flight_log_ends_with_the_stage_timing(harness: Harness) -> None:
+    from bridge.flightlog.reader import read_log
+
+    harness.run(1.0)
+    harness.daemon.shutdown("end of test")
+    path = harness.daemon.log.writer.path
+    (timing,) = [m.payload for m in read_log(path, ["/timing"])]
+    assert set(timing["stages"]) == set(STAGES) and timing["overruns"] == 0
+    assert any("stages p99/max ms: wires " in line for line in harness.lines)
 
 
 def test_a_silent_board_is_a_fault(harness: Harness) -> None:

@@ -558,7 +558,7 @@ def test_report_scores_the_run_from_the_truth_logs_and_the_flight_logs(flight: F
     assert report.returncode == 1, "a minute of the paper's mission reaches no goal"
     summary = json.loads(report.stdout)
     assert summary["problems"] == [], "the killed daemon's torn log is read too"
-    assert summary["expect_failures"] == ["reach_goal: expected True, got False"]
+    assert [f.split(":")[0] for f in summary["expect_failures"]] == ["reach_goal", "mode_subsequence"], "a minute in"
     assert summary["collisions"] == 0 and summary["contacts"] == [] and summary["aborts"] == 0
     assert summary["sim_time_s"] > FLEET_S - 25.0, "the truth covers the mission since the epoch"
     assert summary["min_separation_m"] > 3.0 and summary["min_clearance_m"] > 20.0

@@ -71,8 +71,14 @@ def _fly(plan: FleetPlan, seconds: float, east_m: dict[int, float], estimate_off
                 log.log_estimate(Estimate(t, north + estimate_off_m, east_m[vid], 0.0, SPEED_MPS, 0.0, 0.0), Health.OK)
                 if i == 100:
                     log.log_mode(t, MissionMode.A, "TRIANGLE")
+            if vid == 1:
+                stage = {"ticks": 600, "mean_ms": 1.2, "p99_ms": 3.4, "max_ms": 9.9, "overruns": 2}
+                log.log_timing(seconds, {"controller": stage}, 2)
             if vid == 2:
                 log.log_event(20.0, LogLevel.WARNING, "failsafe acoustic_silent: no frame for 60 s -> hold")
+                log.writer.write(
+                    "/timing", seconds, {"t_s": seconds, "stages": {"controller": "fast"}, "overruns": "x"}
+                )
         if vid == 3:
             truth.contact(epoch + 25.0, ContactFrame(28.0, None, 0.2))
         truth.close()
@@ -105,6 +111,18 @@ def test_a_contact_in_a_truth_log_is_counted_in_mission_time_and_fails_the_run(
     assert main(["fleet", "report", "--dir", str(plan.directory), "--json"]) == 1
     summary = json.loads(capsys.readouterr().out)
     assert summary["collisions"] == 1 and "collisions: 1" in summary["expect_failures"]
+
+
+def test_the_report_has_each_vehicles_stage_timing_from_its_log_and_shrugs_off_a_garbled_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = _planned(tmp_path)
+    _fly(plan, 30.0, {1: 0.0, 2: -6.0, 3: 6.0})
+    main(["fleet", "report", "--dir", str(plan.directory)])
+    assert "vehicle 1 stages p99/max ms (2 overruns): controller 3.4/9.9" in capsys.readouterr().out
+    summary = fleet_report(plan.directory)
+    assert summary["vehicles"]["1"]["stages"]["controller"]["p99_ms"] == 3.4
+    assert summary["vehicles"]["2"]["stages"] == {} and summary["vehicles"]["2"]["overruns"] == 0
 
 
 def test_a_run_with_no_truth_says_so_and_fails(tmp_path: Path) -> None:

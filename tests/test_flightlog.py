@@ -72,6 +72,7 @@ def _write_every_topic(log: VehicleLog) -> None:
     log.log_acoustic(0.8, "rx", 2, 32, [{"type": "NAV", "x_m": 9.0}], sequence=7)
     log.log_gcs_command(0.9, "mavlink", "MISSION_START", {"seq": 0})
     log.log_event(1.0, LogLevel.ERROR, "rudder fault")
+    log.log_timing(1.0, {"controller": {"ticks": 10, "mean_ms": 1.0, "p99_ms": 2.0, "max_ms": 3.0, "overruns": 0}}, 0)
 
 
 @pytest.fixture

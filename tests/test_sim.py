@@ -56,6 +56,13 @@ def test_the_summary_has_the_schema_fields(run: Path) -> None:
 
 
 @pytest.mark.slow
+def test_the_summary_times_every_stage_of_the_loops_tick(run: Path) -> None:
+    stages = json.loads((run / "summary.json").read_text())["stage_ms"]
+    assert list(stages) == ["wires", "ekf", "avoidance", "automaton", "controller", "log"]
+    assert all(0.0 < s["p99"] <= s["max"] for s in stages.values()), stages
+
+
+@pytest.mark.slow
 def test_the_summary_says_where_and_when_the_closest_approach_was(run: Path) -> None:
     summary = json.loads((run / "summary.json").read_text())
     at = summary["min_separation_at"]

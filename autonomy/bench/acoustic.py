@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from autonomy.bench.stats import nearest_rank_percentile
+from autonomy.metrics import nearest_rank_percentile
 from bridge.acoustic.codec import SCHEMAS, FrameCodec, frame_size_bytes
 from bridge.acoustic.mac import DEFAULT_GUARD_S, TdmaSchedule
 from bridge.acoustic.messages import (

@@ -44,7 +44,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autonomy.bench.plant import emulated_plant
-from autonomy.bench.stats import percentile_or_none, rms_or_none
 from autonomy.control import (
     CONTROLLERS,
     ControlContext,
@@ -59,6 +58,7 @@ from autonomy.flightlog.topics import VehicleLog
 from autonomy.lookup.attainable import control_cost_rate
 from autonomy.lookup.obstacle_field import TravelTimeField
 from autonomy.lookup.tables import LookupTables, ensure_tables
+from autonomy.metrics import percentile_or_none, rms_or_none
 from autonomy.obstacles.detour import detour_field, leg_blocked
 from autonomy.records import CircleObstacle, Estimate
 from autonomy.vehicle.stages import Estimator, launch_ekf, log_step, steer, take_frames

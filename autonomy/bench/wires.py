@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from autonomy.bench.stats import nearest_rank_percentile
+from autonomy.metrics import nearest_rank_percentile
 from autonomy.parameters import VEHICLE_PARAMETERS
 from bridge.board import BoardSideWire, BoardWire, CanBusConfig
 from bridge.can.codec import CanCodec, InputDecoder, InputEncoder, SensorDecoder, SensorEncoder

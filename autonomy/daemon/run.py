@@ -74,6 +74,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from autonomy.control.config import DEFAULT_SETTINGS, ControllerSettings
 from autonomy.daemon.acoustic_log import LoggedAcousticTransport
@@ -97,6 +98,7 @@ from autonomy.parameters import VEHICLE_PARAMETERS, mpc_config
 from autonomy.records import Estimate
 from autonomy.vehicle import VehicleLoop, VehicleTick
 from autonomy.vehicle.board_contacts import ContactReports
+from autonomy.vehicle.timing import StageTimes, charge_overrun, merged_figures
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.modem import AcousticModem
@@ -206,6 +208,15 @@ class TickStats:
     def line(self) -> str:
         mean_ms = 1e3 * self.total_s / self.ticks if self.ticks else 0.0
         return f"{self.ticks} ticks, {self.overruns} overruns, tick mean {mean_ms:.2f} ms max {1e3 * self.max_s:.1f} ms"
+
+
+def _stages_line(figures: Mapping[str, Mapping[str, Any]]) -> str:
+    """``stages p99/max ms: wires 0.3/2.1, ekf ...`` (and each stage's overruns, where it had any)."""
+    parts = []
+    for stage, f in figures.items():
+        late = f" ({f['overruns']} overruns)" if f["overruns"] else ""
+        parts.append(f"{stage} {f['p99_ms']:.1f}/{f['max_ms']:.1f}{late}")
+    return "stages p99/max ms: " + ", ".join(parts)
 
 
 def log_file_path(directory: Path, vehicle_id: int, started: datetime) -> Path:
@@ -331,6 +342,8 @@ class VehicleDaemon:
         self._failsafes_seen = 0
         self._contacts_seen = 0
         self.contact_reports = ContactReports()
+        self.stage_times = StageTimes()
+        """The daemon's own stages (gcs, persist); the loop times its own."""
         """The board's contacts: taken here before the mission's loop exists, by the loop (given it) after."""
         self._persist_failing = False
         self._saved_key: tuple[object, ...] | None = None
@@ -560,12 +573,30 @@ class VehicleDaemon:
             self._wait(t)
         else:
             self._fly(self.loop, t)
+        lap = self.stage_times.begin()
+        if self.loop is not None:
+            self._persist(self.loop, t)
+        lap = self.stage_times.lap("persist", lap)
         self._tell_contacts()
         self._note_board()
         self._ground_station(t)
         self._heartbeat(t)
+        self.stage_times.lap("gcs", lap)
+        self.stage_times.end()
         self._systemd(started)
         self.stats.add(self._mono() - started)
+
+    def overran(self) -> None:
+        """The tick just run ended past its deadline: counted, and charged to the stage that took longest."""
+        self.stats.overruns += 1
+        charge_overrun(*self._stage_timers())
+
+    def _stage_timers(self) -> tuple[StageTimes, ...]:
+        return (self.stage_times,) if self.loop is None else (self.loop.stage_times, self.stage_times)
+
+    def stage_figures(self) -> dict[str, dict[str, Any]]:
+        """Each stage's compute time and overruns so far, the loop's and the daemon's own."""
+        return merged_figures(*self._stage_timers())
 
     def _wait(self, t: float) -> None:
         for frame in self.board.poll():
@@ -581,7 +612,6 @@ class VehicleDaemon:
         self.last_tick = loop.tick(t)
         self._announce_modes(loop)
         self._failsafes(loop)
-        self._persist(loop, t)
 
     def _note_board(self) -> None:
         rx = _board_rx(self.board)
@@ -682,6 +712,9 @@ class VehicleDaemon:
             ("OVERRUNS", float(self.stats.overruns)),
             ("CONTACTS", float(self.counters["contacts"])),
         ]
+        controller = self.loop.stage_times.figures().get("controller") if self.loop is not None else None
+        if controller is not None:  # the budgeted stage (p99 <= 5 ms, max <= 20 ms): every stage is in the log
+            figures += [("CTRL_P99", controller["p99_ms"]), ("CTRL_MAX", controller["max_ms"])]
         if self.last_tick is not None:
             slot = self.last_tick.slot_ne_m
             figures += [("PROGRESS", self.last_tick.sigma_m), ("SLOT_ERR", math.dist(slot, (est.x_m, est.y_m)))]
@@ -821,7 +854,8 @@ class VehicleDaemon:
             self.notifier.status(self._status_text())
         if now >= self._next_summary:
             if self._next_summary > 0.0:
-                self.say(f"{self._status_text()}; {self.stats.line()}")
+                self.say(f"{self._status_text()}; {self.stats.line()}; {_stages_line(self.stage_figures())}")
+                self.log.log_timing(self._log_t(), self.stage_figures(), self.stats.overruns)
             self._next_summary = now + SUMMARY_EVERY_S
 
     def _status_text(self) -> str:
@@ -885,8 +919,9 @@ class VehicleDaemon:
         if loop is not None:
             self.log.log_command(safe)  # the flight log ends with the safe command the board got
             self._persist(loop, t, force=True)
-        summary = f"{self.stats.line()}; {self._link_line()}"
+        summary = f"{self.stats.line()}; {_stages_line(self.stage_figures())}; {self._link_line()}"
         if "log" in self._parts:
+            self.log.log_timing(self._log_t(), self.stage_figures(), self.stats.overruns)
             self._event(LogLevel.WARNING, f"stopped ({why}): {summary}")
         self.say(f"stopped ({why}): {summary}")
         for close in reversed(self._opened):
@@ -953,7 +988,7 @@ def _run(daemon: VehicleDaemon, stopping: Callable[[], bool], sleep: Callable[[f
         deadline += period
         now = clock()
         if now > deadline:
-            daemon.stats.overruns += 1
+            daemon.overran()
             if now - deadline > period:  # far behind: start afresh from now rather than burst to catch up
                 deadline = now
             continue

@@ -18,7 +18,9 @@ samples.  The scoring itself is :mod:`autonomy.metrics`, the simulator's.
 The summary has ``rasauv sim``'s fields where a fleet has them (the
 simulator's formation and slot errors need each tick's slot, which the
 flight log does not keep), plus ``aborts``, ``contacts`` and each vehicle's
-controller timing and log figures (:mod:`autonomy.flightlog.summary`).
+controller timing and log figures (:mod:`autonomy.flightlog.summary`) and
+its tick's time per stage with the overruns each caused (the daemon's last
+``/timing``, :mod:`autonomy.vehicle.timing`).
 """
 
 from __future__ import annotations
@@ -35,13 +37,14 @@ from numpy.typing import NDArray
 from autonomy.fleet.plan import Role
 from autonomy.fleet.state import FleetState, load_fleet_state
 from autonomy.flightlog.summary import summarise_file
-from autonomy.flightlog.topics import ESTIMATE, LOG, MODE
+from autonomy.flightlog.topics import ESTIMATE, LOG, MODE, TIMING
 from autonomy.metrics import (
     closest_pair,
     contact_count,
     expect_failures,
     nearest_rock,
     reached_on_path,
+    rms_or_none,
     truth_figures,
 )
 from autonomy.scenario import load_scenario
@@ -70,6 +73,8 @@ class VehicleRun:
     estimates: list[tuple[float, float, float]] = field(default_factory=list)
     failsafes: list[dict[str, Any]] = field(default_factory=list)
     logs: list[Path] = field(default_factory=list)
+    timing: list[dict[str, Any]] = field(default_factory=list)
+    """The last /timing of each flight log (a restarted daemon's runs each have their own)."""
     problems: list[str] = field(default_factory=list)
 
     def mode_at(self, t_s: NDArray[np.float64]) -> NDArray[np.str_]:
@@ -115,15 +120,22 @@ def _read_vehicle(state: FleetState, vehicle_id: int, epoch_s: float) -> Vehicle
 
 
 def _read_flight_log(run: VehicleRun, path: Path) -> None:
-    for m in read_log(path, (MODE, ESTIMATE, LOG)):
+    timing = None
+    for m in read_log(path, (MODE, ESTIMATE, LOG, TIMING)):
         p = m.payload
-        if m.topic == MODE and isinstance(p.get("mode"), str):
+        if m.topic == TIMING and isinstance(p.get("stages"), dict):
+            stages = {str(k): v for k, v in p["stages"].items() if isinstance(v, dict)}  # a log is input too
+            overruns = p.get("overruns")
+            timing = {"t_s": m.t_s, "stages": stages, "overruns": overruns if isinstance(overruns, int) else 0}
+        elif m.topic == MODE and isinstance(p.get("mode"), str):
             if not run.modes or run.modes[-1][1] != p["mode"]:
                 run.modes.append((m.t_s, p["mode"], str(p.get("pattern", ""))))
         elif m.topic == ESTIMATE and _finite(p.get("x_m")) and _finite(p.get("y_m")):
             run.estimates.append((m.t_s, float(p["x_m"]), float(p["y_m"])))
         elif m.topic == LOG and str(p.get("message", "")).startswith("failsafe "):
             run.failsafes.append({"t_s": m.t_s, "vehicle": run.vehicle_id, "detail": p["message"]})
+    if timing is not None:
+        run.timing.append(timing)
 
 
 def _finite(x: object) -> bool:
@@ -156,8 +168,7 @@ def _ekf_rms_m(runs: Mapping[int, VehicleRun]) -> float | None:
         n = np.interp(e[:, 0], r.t_s, r.truth.north_m)
         east = np.interp(e[:, 0], r.t_s, r.truth.east_m)
         errors.append(np.hypot(e[:, 1] - n, e[:, 2] - east))
-    joined = np.concatenate(errors) if errors else np.empty(0)
-    return float(np.sqrt(np.mean(joined**2))) if joined.size else None
+    return rms_or_none(np.concatenate(errors) if errors else np.empty(0))
 
 
 def fleet_report(directory: Path) -> dict[str, Any]:
@@ -262,6 +273,9 @@ def _vehicle_figures(run: VehicleRun) -> dict[str, Any]:
         }
         out["events"] = {k: sum(s.events.get(k, 0) for s in summaries) for k in last.events}
         out["truncated_logs"] = sum(s.truncated for s in summaries)
+    if run.timing:
+        out["stages"] = run.timing[-1]["stages"]  # the last run's (a restart starts the figures afresh)
+        out["overruns"] = sum(t["overruns"] or 0 for t in run.timing)
     if run.truth is not None:
         out["contacts"] = len(run.truth.contacts)
     return out
@@ -291,6 +305,10 @@ def format_report(summary: Mapping[str, Any]) -> list[str]:
                 f"  vehicle {vid}: {c['steps']} control steps, p99 {c['step_ms_p99']:.1f} ms, "
                 f"max {c['step_ms_max']:.1f} ms, {c['infeasible_steps']} infeasible"
             )
+        stages = v.get("stages")
+        if stages:
+            cells = [f"{k} {_ms(s.get('p99_ms'))}/{_ms(s.get('max_ms'))}" for k, s in stages.items()]
+            lines.append(f"  vehicle {vid} stages p99/max ms ({v['overruns']} overruns): {', '.join(cells)}")
     lines += [f"  CONTACT: vehicle {c['vehicle']} at {c['t_s']:.1f} s with {_what(c)}" for c in summary["contacts"]]
     lines += [
         f"  failsafe: vehicle {f['vehicle']} at {f['t_s']:.1f} s: {f['detail']}" for f in summary["failsafe_actions"]
@@ -299,6 +317,10 @@ def format_report(summary: Mapping[str, Any]) -> list[str]:
     lines += [f"  expect: {f}" for f in summary["expect_failures"]]
     lines.append(f"  expect_ok          {'yes' if summary['expect_ok'] else 'no'}")
     return lines
+
+
+def _ms(x: object) -> str:
+    return f"{x:.1f}" if isinstance(x, int | float) else "-"
 
 
 def _what(c: Mapping[str, Any]) -> str:

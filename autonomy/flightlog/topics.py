@@ -58,6 +58,7 @@ __all__ = [
     "SENSOR_DVL",
     "SENSOR_GPS",
     "SENSOR_RANGE",
+    "TIMING",
     "TOPICS",
     "VEHICLE_METADATA",
     "LogLevel",
@@ -87,6 +88,7 @@ SENSOR_GPS = "/sensor/gps"
 SENSOR_RANGE = "/sensor/range"
 SENSOR_DEPTH_STATE = "/sensor/depth_state"
 SENSOR_CONTACT = "/sensor/contact"
+TIMING = "/timing"
 FIX = "/fix"
 MODE = "/mode"
 OBSTACLES = "/obstacles"
@@ -107,6 +109,7 @@ TOPICS: Mapping[str, JsonSchema] = {
     SENSOR_RANGE: s.RANGE_FRAME,
     SENSOR_DEPTH_STATE: s.DEPTH_STATE_FRAME,
     SENSOR_CONTACT: s.CONTACT_FRAME,
+    TIMING: s.STAGE_TIMING,
     FIX: s.FOXGLOVE_LOCATION_FIX,
     MODE: s.MODE_CHANGE,
     OBSTACLES: s.FOXGLOVE_SCENE_UPDATE,
@@ -488,6 +491,12 @@ class VehicleLog:
         self, t_s: float, source: str, command: str, parameters: Mapping[str, Any] | None = None, accepted: bool = True
     ) -> None:
         self.writer.write(GCS_COMMAND, t_s, gcs_payload(t_s, source, command, parameters, accepted))
+
+    def log_timing(self, t_s: float, stages: Mapping[str, Mapping[str, Any]], overruns: int) -> None:
+        """Each stage's compute time so far (autonomy/vehicle/timing.py) and the ticks that ran late."""
+        self.writer.write(
+            TIMING, t_s, {"t_s": t_s, "stages": {k: dict(v) for k, v in stages.items()}, "overruns": overruns}
+        )
 
     def log_event(self, t_s: float, level: LogLevel | int, text: str) -> None:
         """An event (INFO), a warning, or a fault (ERROR, FATAL) on /log."""

@@ -120,6 +120,7 @@ from autonomy.vehicle.failsafe import (
     TickObservation,
 )
 from autonomy.vehicle.stages import launch_ekf, log_step, steer, take_frames
+from autonomy.vehicle.timing import StageTimes
 from bridge.acoustic.mac import SOUND_SPEED_MPS, air_time_s
 from bridge.acoustic.messages import (
     FormationPattern,
@@ -363,6 +364,8 @@ class VehicleLoop:
         self.failsafe = FailsafeMonitor(self.id, setup.failsafe)
         self.failsafe_actions: list[FailsafeAction] = []
         self.contact_reports = ContactReports() if contact_reports is None else contact_reports
+        self.stage_times = StageTimes()
+        """Each stage's compute time, per tick (autonomy/vehicle/timing.py)."""
         self._board_last_s: float | None = None
         self._actuator: ActuatorFrame | None = None
         self._acoustic_last_s: float | None = None
@@ -389,13 +392,20 @@ class VehicleLoop:
 
     def tick(self, t_s: float) -> VehicleTick:
         self._t = t_s
-        est = self._take_frames(self.board.poll())
+        timer = self.stage_times
+        lap = timer.begin()
+        frames = self.board.poll()
+        lap = timer.lap("wires", lap)
+        est = self._take_frames(frames)
         self._health = self.ekf.health()
         self._degraded_since = (
             (t_s if self._degraded_since is None else self._degraded_since) if self._health is Health.DEGRADED else None
         )
+        lap = timer.lap("ekf", lap)
         self._take_acoustic(t_s)
+        lap = timer.lap("wires", lap)
         self._close_up(t_s)
+        lap = timer.lap("automaton", lap)
         for message in self.avoid.tick(t_s, obstacle_waiting=self.modem.waiting(ObstacleMessage) > 0):
             self.modem.send(message)
         if self.log is not None and self.avoid.map.version != self._logged_map_version:
@@ -409,6 +419,7 @@ class VehicleLoop:
                 self.log.log_event(
                     t_s, LogLevel.INFO, f"obstacle map: {n} obstacle(s) looked partly through, kept what was met"
                 )
+        lap = timer.lap("avoidance", lap)
         if not self._started:
             self._started = True
             # The formation starts where the vehicles are: the virtual point's progress is the one this
@@ -423,7 +434,9 @@ class VehicleLoop:
         self._check_failsafes(t_s, est)
         self._apply(on_tick(self.mission, t_s), t_s)
         self._act_held(t_s)
+        lap = timer.lap("automaton", lap)
         slot, decision = self._steer(t_s, est)
+        lap = timer.lap("controller", lap)
         # No decision (stopped, at the surface, coasting to a still slot): no control was asked for, so none
         # was infeasible. A timer left running over it tripped the failsafe on a vehicle already surfaced.
         infeasible = decision is not None and decision.status in _NO_WAY_ON
@@ -432,7 +445,9 @@ class VehicleLoop:
         )
         self._note_relaxation(t_s, decision)
         self._tell_fleet(t_s, est)
+        lap = timer.lap("automaton", lap)
         frame = self.modem.tick(t_s)
+        lap = timer.lap("wires", lap)
         if frame is not None:
             self._on_air_until = t_s + air_time_s(len(frame), self.setup.acoustic_bitrate_bps)
             if self._held and self._held_due is None and not self._telling_fleet():
@@ -441,8 +456,11 @@ class VehicleLoop:
             self._surface_pending = False
             self.board.send(DepthRequest(t_s, surface=True))
         self._dive_back(t_s)
+        lap = timer.lap("automaton", lap)
         if self.log is not None:
             log_step(self.log, est, self._health, decision, self._command)
+        timer.lap("log", lap)
+        timer.end()
         return VehicleTick(
             t_s,
             self.mode,

@@ -36,6 +36,7 @@ __all__ = [
     "GROUND_COMMAND",
     "MODE_CHANGE",
     "RANGE_FRAME",
+    "STAGE_TIMING",
     "TRUTH_STATE",
     "JsonSchema",
 ]
@@ -248,6 +249,15 @@ CONTACT_FRAME = _ours(
     other_vehicle_id={"type": ["integer", "null"]},
     penetration_m=_NUMBER,
 )
+_STAGE = _object(
+    ticks=_INTEGER, mean_ms=_NULLABLE_NUMBER, p99_ms=_NULLABLE_NUMBER, max_ms=_NULLABLE_NUMBER, overruns=_INTEGER
+)
+STAGE_TIMING = _ours(
+    "StageTiming",
+    "Compute time per stage of the vehicle's tick so far, and the overruns each stage caused",
+    stages={"type": "object", "additionalProperties": _STAGE},
+    overruns=_INTEGER,
+)
 TRUTH_STATE = _ours(
     "TruthState",
     "The emulated vehicle's true state (the emulation layer's, for scoring; no vehicle reads it)",
@@ -302,6 +312,7 @@ ALL_SCHEMAS: tuple[JsonSchema, ...] = (
     DEPTH_STATE_FRAME,
     CONTACT_FRAME,
     TRUTH_STATE,
+    STAGE_TIMING,
     MODE_CHANGE,
     ACOUSTIC_FRAME,
     GROUND_COMMAND,
