@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from autonomy.control.path import Path
 from autonomy.control.types import LegReference
 from autonomy.mission import MissionEvent
 from autonomy.obstacles.points import WorldPoints
 from autonomy.records import Estimate
-from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig, describe_passages
+from autonomy.vehicle.avoidance import Avoidance, AvoidanceConfig, describe_passages, settled_class
 from bridge.acoustic.messages import ObstacleMessage
 from bridge.records import MissionMode
 
@@ -93,3 +94,20 @@ def test_a_passage_decision_says_what_it_saw_each_passage_its_class_and_free_wid
 
 def test_a_decision_with_no_passage_ahead_says_so() -> None:
     assert describe_passages((), 120.0) == "no passage within 120 m ahead"
+
+
+def test_the_decision_passes_over_a_class_the_map_took_a_moment_ago() -> None:
+    thin, blocked = MissionEvent.PASSAGE_THIN, MissionEvent.PASSAGE_BLOCKED
+    held = [(0.0, thin, ()), (5.0, thin, ()), (19.2, blocked, ())]
+    assert settled_class(held, 20.0, 3.0) == (thin, (), pytest.approx(19.2))
+
+
+def test_the_decision_is_the_latest_settled_class_not_the_longest_held() -> None:
+    wide, thin = MissionEvent.PASSAGE_WIDE, MissionEvent.PASSAGE_THIN  # early in B the gap is not yet seen
+    assert settled_class([(0.0, wide, ()), (11.0, thin, ())], 20.0, 3.0) == (thin, (), 9.0)
+
+
+def test_with_no_class_settled_the_latest_stands() -> None:
+    wide, thin = MissionEvent.PASSAGE_WIDE, MissionEvent.PASSAGE_THIN
+    assert settled_class([(0.0, wide, ()), (1.0, thin, ())], 2.0, 3.0) == (thin, (), 1.0)
+    assert settled_class([], 20.0, 3.0) is None

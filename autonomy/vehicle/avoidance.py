@@ -19,10 +19,19 @@ DESIGN 5.7 in the loop's terms:
   ``share_every_s``;
 - in A, an obstacle not yet decided on that lies ahead of the formation and
   within reach of it raises OBSTACLE_IN_RANGE;
-- in B, after ``characterise_s`` of sweeping in the transversal line, the
-  passages ahead are classified (the paper's criterion,
+- in B, the passages ahead are classified (the paper's criterion,
   :func:`autonomy.obstacles.passages_along`) into PASSAGE_WIDE, _THIN or
-  _BLOCKED; the obstacles seen are then decided on;
+  _BLOCKED at every change of the map; after ``characterise_s`` of sweeping
+  in the transversal line the decision is the latest class the map has held
+  for ``settle_s`` on end, not one it took a moment ago (a neighbour's
+  OBSTACLE with a circle drawn too big put the paper's thin passage, 6 m
+  free beyond 2 d_s, at -2.3 m from 0.8 s before a real-clock fleet's
+  decision to 13 s after: its coordinator and one more vehicle judged it
+  blocked, the third thin, and the fleet split).  Not the class held longest
+  over the whole time: early in B the map has not yet seen both sides of a
+  gap ("no passage": wide), and a vehicle that weighed that flew on in the
+  triangle while the others formed the line (paper-fig6, 3 seeds in 10);
+  the obstacles seen are then decided on;
 - in C, PASSAGE_CLEARED once the virtual point is ``clear_margin_m`` past the
   thin passage's gate plus the formation's length;
 - on the path (A, B, C) the whole formation shifts across it round what
@@ -37,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from autonomy.control.path import Path
 from autonomy.control.types import LegReference
@@ -50,7 +60,7 @@ from autonomy.records import CircleObstacle, Estimate
 from bridge.acoustic.messages import ObstacleMessage
 from bridge.records import MissionMode, RangeFrame
 
-__all__ = ["Avoidance", "AvoidanceConfig", "describe_passages"]
+__all__ = ["Avoidance", "AvoidanceConfig", "classify_passages", "describe_passages", "settled_class"]
 
 
 def describe_passages(passages: tuple[Passage, ...], ahead_m: float) -> str:
@@ -64,6 +74,37 @@ def describe_passages(passages: tuple[Passage, ...], ahead_m: float) -> str:
     )
 
 
+def classify_passages(passages: tuple[Passage, ...]) -> MissionEvent:
+    """THIN if one passage ahead is thin (the longitudinal line goes through it), BLOCKED if every one is,
+    else WIDE (none, or all wide: the formation goes on)."""
+    if any(p.width is PassageWidth.THIN for p in passages):
+        return MissionEvent.PASSAGE_THIN
+    if passages and all(p.width is PassageWidth.BLOCKED for p in passages):
+        return MissionEvent.PASSAGE_BLOCKED
+    return MissionEvent.PASSAGE_WIDE
+
+
+def settled_class(
+    held: list[tuple[float, MissionEvent, tuple[Passage, ...]]], t_s: float, settle_s: float
+) -> tuple[MissionEvent, tuple[Passage, ...], float] | None:
+    """The latest class held ``settle_s`` or more on end (runs of one class merged; the latest run if none
+    is that long), the passages last seen with it, and how long it held (s); None: nothing held.
+
+    ``held``: (since, class, passages) at each change of the map, in time order; the last holds to ``t_s``.
+    """
+    runs: list[list[Any]] = []  # [since, until, class, passages]
+    for i, (since, event, passages) in enumerate(held):
+        until = held[i + 1][0] if i + 1 < len(held) else t_s
+        if runs and runs[-1][2] is event:
+            runs[-1][1], runs[-1][3] = until, passages
+        else:
+            runs.append([since, until, event, passages])
+    if not runs:
+        return None
+    chosen = next((r for r in reversed(runs) if r[1] - r[0] >= settle_s), runs[-1])
+    return chosen[2], chosen[3], chosen[1] - chosen[0]
+
+
 @dataclass(frozen=True)
 class AvoidanceConfig:
     """Distances in metres, times in seconds."""
@@ -75,6 +116,8 @@ class AvoidanceConfig:
     lateral_reach_m: float = 20.0
     """Beyond the pattern's half width, how far to the side an obstacle still concerns the formation."""
     characterise_s: float = 20.0
+    settle_s: float = 3.0
+    """A class the map has shown for less than this at the decision is passed over for the one before it."""
     vehicle_margin_m: float = 2.0
     clear_margin_m: float = 15.0
     share_every_s: float = 60.0
@@ -104,6 +147,8 @@ class Avoidance:
         self._passed: list[tuple[float, float]] = []  # gates of thin passages flown, held by the shift
         self._probe: Passage | None = None  # in B: the thin passage the map so far shows ahead
         self._probe_version = -1
+        self._held: list[tuple[float, MissionEvent, tuple[Passage, ...]]] = []
+        """In B: (since when, the class, its passages) at each change of the map: what the decision weighs."""
         self._field: TravelTimeField | None = None
         self._field_key: tuple[tuple[float, float, float], ...] = ()
         self._field_t = -math.inf
@@ -189,16 +234,19 @@ class Avoidance:
         if mode is not MissionMode.B:
             self._characterising_since = None
             self._probe, self._probe_version = None, -1
+            self._held = []
         if mode is MissionMode.A and self._undecided_ahead(point_ne_m, heading_rad, half_width_m):
             return [MissionEvent.OBSTACLE_IN_RANGE]
         if mode is MissionMode.B:
             if self._characterising_since is None:
                 self._characterising_since = t_s
-            if t_s - self._characterising_since >= cfg.characterise_s:
-                return [self._decide(point_ne_m, heading_rad, mission_width_m)]
             if self.map.version != self._probe_version:
                 self._probe_version = self.map.version
-                self._probe = self._thin_ahead(self._passages(point_ne_m, heading_rad, mission_width_m))
+                passages = self._passages(point_ne_m, heading_rad, mission_width_m)
+                self._probe = self._thin_ahead(passages)
+                self._held.append((t_s, classify_passages(passages), passages))
+            if t_s - self._characterising_since >= cfg.characterise_s:
+                return [self._decide(t_s)]
         if mode is MissionMode.C and self._thin is not None:
             gate = self._thin.geometry.gate_mid_ne_m
             past = (point_ne_m[0] - gate[0]) * math.cos(heading_rad) + (point_ne_m[1] - gate[1]) * math.sin(heading_rad)
@@ -247,17 +295,17 @@ class Avoidance:
     def _thin_ahead(passages: tuple[Passage, ...]) -> Passage | None:
         return next((p for p in passages if p.width is PassageWidth.THIN), None)
 
-    def _decide(self, point_ne_m: tuple[float, float], heading_rad: float, mission_width_m: float) -> MissionEvent:
-        passages = self._passages(point_ne_m, heading_rad, mission_width_m)
+    def _decide(self, t_s: float) -> MissionEvent:
+        """The latest class the map held for settle_s on end, on the passages it showed last with it."""
+        held = settled_class(self._held, t_s, self.config.settle_s)
+        decision, passages, for_s = held if held is not None else (MissionEvent.PASSAGE_WIDE, (), 0.0)
         self._decided.update(r.obstacle_id for r in self.map.records())
-        self.decision_reason = describe_passages(passages, self._passage_reach_m)
-        thin = self._thin_ahead(passages)
-        if thin is not None:
-            self._thin = thin
-            return MissionEvent.PASSAGE_THIN
-        if passages and all(p.width is PassageWidth.BLOCKED for p in passages):
-            return MissionEvent.PASSAGE_BLOCKED
-        return MissionEvent.PASSAGE_WIDE
+        window = t_s - (self._characterising_since if self._characterising_since is not None else t_s)
+        reason = describe_passages(passages, self._passage_reach_m)
+        self.decision_reason = f"{reason} (the map's class for {for_s:.0f} s of {window:.0f} on end)"
+        if decision is MissionEvent.PASSAGE_THIN:
+            self._thin = self._thin_ahead(passages)
+        return decision
 
     # ------------------------------------------------------------ the formation's way round
 
