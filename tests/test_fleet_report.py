@@ -54,7 +54,13 @@ def _planned(tmp_path: Path) -> FleetPlan:
     return plan
 
 
-def _fly(plan: FleetPlan, seconds: float, east_m: dict[int, float], estimate_off_m: float = 1.0) -> None:
+def _fly(
+    plan: FleetPlan,
+    seconds: float,
+    east_m: dict[int, float],
+    estimate_off_m: float = 1.0,
+    contact_at_s: dict[int, float] | None = None,
+) -> None:
     """Every vehicle straight north at SPEED_MPS from the epoch, ``east_m`` across: its truth log and its
     flight log (its estimate ``estimate_off_m`` north of the truth), in LOITER then A from 10 s."""
     epoch = plan.epoch_utc.timestamp()
@@ -79,8 +85,9 @@ def _fly(plan: FleetPlan, seconds: float, east_m: dict[int, float], estimate_off
                 log.writer.write(
                     "/timing", seconds, {"t_s": seconds, "stages": {"controller": "fast"}, "overruns": "x"}
                 )
-        if vid == 3:
-            truth.contact(epoch + 25.0, ContactFrame(28.0, None, 0.2))
+        at = (contact_at_s or {3: 25.0}).get(vid)
+        if at is not None:
+            truth.contact(epoch + at, ContactFrame(at + 3.0, None, 0.2))
         truth.close()
 
 
@@ -106,7 +113,7 @@ def test_a_contact_in_a_truth_log_is_counted_in_mission_time_and_fails_the_run(
     _fly(plan, 60.0, {1: 0.0, 2: -6.0, 3: 6.0})
     assert main(["fleet", "report", "--dir", str(plan.directory)]) == 1
     out = capsys.readouterr().out
-    assert "CONTACT: vehicle 3 at 25.0 s with an obstacle, 0.20 m in" in out, out
+    assert "CONTACT: vehicle 3 at 25.0 s with an obstacle, 0.20 m in as it began" in out, out
     assert "failsafe: vehicle 2 at 20.0 s: failsafe acoustic_silent" in out
     assert main(["fleet", "report", "--dir", str(plan.directory), "--json"]) == 1
     summary = json.loads(capsys.readouterr().out)
@@ -137,3 +144,12 @@ def test_the_closest_pair_is_named(tmp_path: Path) -> None:
     _fly(plan, 30.0, {1: 0.0, 2: -2.5, 3: 6.0})
     summary = fleet_report(plan.directory)
     assert summary["min_separation_m"] == pytest.approx(2.5) and summary["min_separation_at"]["vehicles"] == [1, 2]
+
+
+def test_a_contact_with_a_rock_says_how_deep_the_vehicle_then_went(tmp_path: Path) -> None:
+    plan = _planned(tmp_path)
+    # Vehicle 1 runs north along east 0 through O1 (centre (150, -8), 18 m): in from 133.9 m to 166.1 m,
+    # 10 m in at the deepest; its board reported the contact as it began.
+    _fly(plan, 120.0, {1: 0.0, 2: -60.0, 3: 60.0}, contact_at_s={1: 133.9 / SPEED_MPS})
+    (contact,) = fleet_report(plan.directory)["contacts"]
+    assert contact["vehicle"] == 1 and contact["deepest_m"] == pytest.approx(10.0, abs=0.05)

@@ -52,6 +52,7 @@ from bridge.errors import ConfigError, RasauvError
 from bridge.flightlog.reader import read_log
 from bridge.records import ContactFrame
 from vehicle_model.truth_log import TruthTrack, read_truth_log
+from vehicle_model.world import World
 
 __all__ = ["GRID_S", "VehicleRun", "fleet_report", "format_report"]
 
@@ -201,7 +202,13 @@ def fleet_report(directory: Path) -> dict[str, Any]:
     }
     contacts = sorted(
         (
-            {"t_s": utc - epoch_s, "vehicle": vid, "with_vehicle": c.other_vehicle_id, "penetration_m": c.penetration_m}
+            {
+                "t_s": utc - epoch_s,
+                "vehicle": vid,
+                "with_vehicle": c.other_vehicle_id,
+                "penetration_m": c.penetration_m,
+                "deepest_m": _deepest_m(world, tracks[vid], utc - epoch_s) if c.other_vehicle_id is None else None,
+            }
             for vid, r in with_truth.items()
             if r.truth is not None
             for utc, c in r.truth.contacts
@@ -239,6 +246,19 @@ def fleet_report(directory: Path) -> dict[str, Any]:
     summary["expect_ok"] = not failures
     summary["expect_failures"] = failures
     return summary
+
+
+def _deepest_m(world: World, track: tuple[NDArray[np.float64], NDArray[np.float64]], from_t_s: float) -> float:
+    """How far into an obstacle (m, >= 0) the track went in the contact that began at ``from_t_s``: a contact
+    is reported as it begins, when it is a graze; what matters is how deep it then went."""
+    t, pts = track
+    clearance = world.clearance_m(pts[t >= from_t_s - GRID_S])
+    inside = np.flatnonzero(clearance <= 0.0)
+    if not inside.size:
+        return 0.0
+    clear_again = np.flatnonzero(clearance[inside[0] :] > 0.0)
+    spell = clearance[inside[0] :] if not clear_again.size else clearance[inside[0] : inside[0] + clear_again[0]]
+    return float(-spell.min())
 
 
 def _reached(run: VehicleRun, goal: tuple[float, float] | list[float]) -> bool:
@@ -325,4 +345,6 @@ def _ms(x: object) -> str:
 
 def _what(c: Mapping[str, Any]) -> str:
     what = "an obstacle" if c["with_vehicle"] is None else f"vehicle {c['with_vehicle']}"
-    return f"{what}, {c['penetration_m']:.2f} m in"
+    deepest = c.get("deepest_m")
+    depth = f", {deepest:.2f} m in at the deepest" if isinstance(deepest, int | float) else ""
+    return f"{what}, {c['penetration_m']:.2f} m in as it began{depth}"
