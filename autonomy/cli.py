@@ -838,6 +838,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from autonomy.lookup.tables import ensure_tables
     from autonomy.scenario import DEFAULT_SCENARIO_FILE, load_scenario
     from autonomy.sim import run_scenario
+    from bridge.records import contact_subject
 
     path = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO_FILE
     scenario = load_scenario(path)
@@ -881,7 +882,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     for stall in s["stalls"]:
         print(f"  stall: vehicle {stall['vehicle']} at {stall['t_s']:g} s in {stall['mode']}: the mission went on")
     for c in s["contacts"]:
-        what = "an obstacle" if c["with_vehicle"] is None else f"vehicle {c['with_vehicle']}"
+        what = contact_subject(c["with_vehicle"])
         print(f"  CONTACT: vehicle {c['vehicle']} at {c['t_s']:.2f} s with {what}, {c['penetration_m']:.2f} m in")
     for failure in s["expect_failures"]:
         print(f"  expect: {failure}")
@@ -1119,6 +1120,9 @@ def _cmd_fleet_report(args: argparse.Namespace) -> int:
     return 0 if summary["expect_ok"] else 1
 
 
+_LATEST_FLEET_DIR = "fleet directory (default: the latest runs/fleet-*)"
+
+
 def _add_fleet_parsers(sub: _Subparsers) -> None:
     fleet = sub.add_parser(
         "fleet", help="a fleet on this machine: channel, emulators and daemons as processes on loopback"
@@ -1149,7 +1153,7 @@ def _add_fleet_parsers(sub: _Subparsers) -> None:
     up.add_argument("--foreground", action="store_true", help="stay, report mode changes, stop the fleet on Ctrl-C")
     up.set_defaults(func=_cmd_fleet_up)
     down = fsub.add_parser("down", help="stop what `fleet up` started, by pid: daemons, emulators, then the channel")
-    down.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
+    down.add_argument("--dir", help=_LATEST_FLEET_DIR)
     down.add_argument(
         "--timeout",
         type=_number_in(0.0, 600.0, "s"),
@@ -1162,7 +1166,7 @@ def _add_fleet_parsers(sub: _Subparsers) -> None:
         help="each process alive or not; each vehicle's mode, position and health over MAVLink, and its contacts; "
         "exit 1 unless every process runs, every vehicle answers and none has touched anything",
     )
-    status.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
+    status.add_argument("--dir", help=_LATEST_FLEET_DIR)
     status.add_argument("--json", action="store_true", help="print JSON instead of a table")
     status.add_argument(
         "--timeout",
@@ -1176,7 +1180,7 @@ def _add_fleet_parsers(sub: _Subparsers) -> None:
         help="score a fleet run from its files as `rasauv sim` scores one: the emulators' truth logs and the "
         "vehicles' flight logs; exit 1 when the scenario's [expect] fails, a vehicle aborted or touched anything",
     )
-    report.add_argument("--dir", help="fleet directory (default: the latest runs/fleet-*)")
+    report.add_argument("--dir", help=_LATEST_FLEET_DIR)
     report.add_argument("--json", action="store_true", help="print the summary as JSON")
     report.set_defaults(func=_cmd_fleet_report)
 

@@ -441,7 +441,7 @@ def _announcing(
                 continue
             try:
                 with contacts_file.open("a", encoding="utf-8") as f:
-                    f.write(json.dumps(contact_record(vehicle_id, frame, time.time())) + "\n")
+                    f.write(json.dumps(contact_record(vehicle_id, frame, process.wall_s())) + "\n")
             except OSError as exc:
                 if not told[1]:
                     announce(f"cannot record contacts in {contacts_file}: {exc}")

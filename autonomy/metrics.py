@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,7 +28,9 @@ __all__ = [
     "GOAL_RADIUS_M",
     "closest_pair",
     "contact_count",
+    "contact_entry",
     "expect_failures",
+    "is_finite_number",
     "is_subsequence",
     "nearest_rank_percentile",
     "nearest_rock",
@@ -66,6 +68,21 @@ def percentile_or_none(values: ArrayLike, q_percent: float) -> float | None:
     """numpy's (interpolated) percentile, q in [0, 100]; None for no values."""
     x = np.asarray(values, dtype=np.float64)
     return float(np.percentile(x, q_percent)) if x.size else None
+
+
+def is_finite_number(x: object) -> TypeGuard[float]:
+    """A finite int or float, not a bool: what a figure read back from a file must be before it is used."""
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def contact_entry(t_s: float, vehicle_id: int, frame: ContactFrame) -> dict[str, Any]:
+    """One contact as a summary lists it (both summaries): when it began, whose board, with what, how far in."""
+    return {
+        "t_s": t_s,
+        "vehicle": vehicle_id,
+        "with_vehicle": frame.other_vehicle_id,
+        "penetration_m": frame.penetration_m,
+    }
 
 
 def contact_count(contacts: Mapping[int, Sequence[ContactFrame]]) -> int:

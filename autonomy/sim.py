@@ -46,6 +46,7 @@ from autonomy.lookup.tables import LookupTables
 from autonomy.metrics import (
     closest_pair,
     contact_count,
+    contact_entry,
     expect_failures,
     nearest_rock,
     percentile_or_none,
@@ -764,11 +765,7 @@ RELAXATION_LEVELS = (Relaxation.COHESION, Relaxation.SPEED, Relaxation.SAFETY_MA
 
 def _contacts(vehicles: list[_Vehicle]) -> list[dict[str, Any]]:
     """Every contact the boards reported (each vehicle of a pair reports its own), in time order."""
-    out = [
-        {"t_s": c.t_s, "vehicle": v.vid, "with_vehicle": c.other_vehicle_id, "penetration_m": c.penetration_m}
-        for v in vehicles
-        for c in v.emulator.contacts
-    ]
+    out = [contact_entry(c.t_s, v.vid, c) for v in vehicles for c in v.emulator.contacts]
     return sorted(out, key=lambda c: (c["t_s"], c["vehicle"]))
 
 

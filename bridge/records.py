@@ -35,6 +35,7 @@ __all__ = [
     "MissionMode",
     "RangeFrame",
     "SensorFrame",
+    "contact_subject",
 ]
 
 
@@ -142,8 +143,12 @@ class ContactFrame:
 
     def describe(self) -> str:
         """What an operator reads: ``CONTACT with vehicle 2, 0.31 m in`` or ``CONTACT with an obstacle, ...``."""
-        what = "an obstacle" if self.other_vehicle_id is None else f"vehicle {self.other_vehicle_id}"
-        return f"CONTACT with {what}, {self.penetration_m:.2f} m in"
+        return f"CONTACT with {contact_subject(self.other_vehicle_id)}, {self.penetration_m:.2f} m in"
+
+
+def contact_subject(other_vehicle_id: int | None) -> str:
+    """What a contact was with, for an operator: ``vehicle 2``, or ``an obstacle`` (None)."""
+    return "an obstacle" if other_vehicle_id is None else f"vehicle {other_vehicle_id}"
 
 
 SensorFrame = DvlFrame | AhrsFrame | GpsFrame | RangeFrame | ActuatorFrame | DepthStateFrame | ContactFrame

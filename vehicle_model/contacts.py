@@ -77,11 +77,10 @@ class ContactWatch:
         """
         now: dict[int | None, float] = {}
         if obstacle_clearance_m <= 0.0:
-            now[None] = -obstacle_clearance_m
+            now[None] = max(0.0, -obstacle_clearance_m)  # on the surface: 0, not -0
         for vid, d in neighbour_distances_m:
             if d < CONTACT_M:  # NaN compares false: not a contact
                 now[vid] = CONTACT_M - d
-        now = {key: max(0.0, depth) for key, depth in now.items()}
         began = [ContactFrame(t_s, key, depth) for key, depth in now.items() if key not in self.touching]
         self.touching = now
         return sorted(began, key=lambda f: -1 if f.other_vehicle_id is None else f.other_vehicle_id)

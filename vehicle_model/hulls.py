@@ -53,8 +53,7 @@ def hull_discs_ne_m(hulls: FloatArray) -> FloatArray:
     """
     r = HULL_DIAMETER_M / 2.0
     s = np.linspace(HULL_LENGTH_M / 2.0 - r, -(HULL_LENGTH_M / 2.0 - r), HULL_AXIS_POINTS)
-    h = np.asarray(hulls, dtype=np.float64)
-    h = h.reshape(-1, h.shape[-1] if h.ndim == 2 else 3)[:, :3]
+    h = np.atleast_2d(np.asarray(hulls, dtype=np.float64))[:, :3]
     n = h[:, 0:1] + np.cos(h[:, 2:3]) * s
     e = h[:, 1:2] + np.sin(h[:, 2:3]) * s
     out: FloatArray = np.column_stack([n.ravel(), e.ravel()])

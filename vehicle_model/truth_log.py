@@ -85,6 +85,12 @@ class TruthTrack:
     depth_m: NDArray[np.float64]
     contacts: tuple[tuple[float, ContactFrame], ...]
 
+    @property
+    def ne_m(self) -> NDArray[np.float64]:
+        """(S, 2) north, east (m)."""
+        out: NDArray[np.float64] = np.column_stack([self.north_m, self.east_m])
+        return out
+
 
 def read_truth_log(path: str | os.PathLike[str]) -> TruthTrack:
     """A truth log as arrays; a file cut short is read to its last whole chunk, a bad sample is skipped."""

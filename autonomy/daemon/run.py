@@ -98,7 +98,7 @@ from autonomy.parameters import VEHICLE_PARAMETERS, mpc_config
 from autonomy.records import Estimate
 from autonomy.vehicle import VehicleLoop, VehicleTick
 from autonomy.vehicle.board_contacts import ContactReports
-from autonomy.vehicle.timing import StageTimes, charge_overrun, merged_figures
+from autonomy.vehicle.timing import StageTimes, charge_overrun, merged_figures, stages_line
 from bridge.acoustic.codec import FrameCodec
 from bridge.acoustic.mac import TdmaSchedule
 from bridge.acoustic.modem import AcousticModem
@@ -208,15 +208,6 @@ class TickStats:
     def line(self) -> str:
         mean_ms = 1e3 * self.total_s / self.ticks if self.ticks else 0.0
         return f"{self.ticks} ticks, {self.overruns} overruns, tick mean {mean_ms:.2f} ms max {1e3 * self.max_s:.1f} ms"
-
-
-def _stages_line(figures: Mapping[str, Mapping[str, Any]]) -> str:
-    """``stages p99/max ms: wires 0.3/2.1, ekf ...`` (and each stage's overruns, where it had any)."""
-    parts = []
-    for stage, f in figures.items():
-        late = f" ({f['overruns']} overruns)" if f["overruns"] else ""
-        parts.append(f"{stage} {f['p99_ms']:.1f}/{f['max_ms']:.1f}{late}")
-    return "stages p99/max ms: " + ", ".join(parts)
 
 
 def log_file_path(directory: Path, vehicle_id: int, started: datetime) -> Path:
@@ -342,9 +333,9 @@ class VehicleDaemon:
         self._failsafes_seen = 0
         self._contacts_seen = 0
         self.contact_reports = ContactReports()
+        """The board's contacts: taken here before the mission's loop exists, by the loop (given it) after."""
         self.stage_times = StageTimes()
         """The daemon's own stages (gcs, persist); the loop times its own."""
-        """The board's contacts: taken here before the mission's loop exists, by the loop (given it) after."""
         self._persist_failing = False
         self._saved_key: tuple[object, ...] | None = None
         self._stopped = False
@@ -854,8 +845,9 @@ class VehicleDaemon:
             self.notifier.status(self._status_text())
         if now >= self._next_summary:
             if self._next_summary > 0.0:
-                self.say(f"{self._status_text()}; {self.stats.line()}; {_stages_line(self.stage_figures())}")
-                self.log.log_timing(self._log_t(), self.stage_figures(), self.stats.overruns)
+                stages = self.stage_figures()
+                self.say(f"{self._status_text()}; {self.stats.line()}; {stages_line(stages)}")
+                self.log.log_timing(self._log_t(), stages, self.stats.overruns)
             self._next_summary = now + SUMMARY_EVERY_S
 
     def _status_text(self) -> str:
@@ -919,9 +911,10 @@ class VehicleDaemon:
         if loop is not None:
             self.log.log_command(safe)  # the flight log ends with the safe command the board got
             self._persist(loop, t, force=True)
-        summary = f"{self.stats.line()}; {_stages_line(self.stage_figures())}; {self._link_line()}"
+        stages = self.stage_figures()
+        summary = f"{self.stats.line()}; {stages_line(stages)}; {self._link_line()}"
         if "log" in self._parts:
-            self.log.log_timing(self._log_t(), self.stage_figures(), self.stats.overruns)
+            self.log.log_timing(self._log_t(), stages, self.stats.overruns)
             self._event(LogLevel.WARNING, f"stopped ({why}): {summary}")
         self.say(f"stopped ({why}): {summary}")
         for close in reversed(self._opened):

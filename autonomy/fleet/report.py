@@ -26,7 +26,7 @@ its tick's time per stage with the overruns each caused (the daemon's last
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,16 +41,19 @@ from autonomy.flightlog.topics import ESTIMATE, LOG, MODE, TIMING
 from autonomy.metrics import (
     closest_pair,
     contact_count,
+    contact_entry,
     expect_failures,
+    is_finite_number,
     nearest_rock,
     reached_on_path,
     rms_or_none,
     truth_figures,
 )
 from autonomy.scenario import load_scenario
+from autonomy.vehicle.timing import stage_cell
 from bridge.errors import ConfigError, RasauvError
 from bridge.flightlog.reader import read_log
-from bridge.records import ContactFrame
+from bridge.records import contact_subject
 from vehicle_model.truth_log import TruthTrack, read_truth_log
 from vehicle_model.world import World
 
@@ -131,7 +134,7 @@ def _read_flight_log(run: VehicleRun, path: Path) -> None:
         elif m.topic == MODE and isinstance(p.get("mode"), str):
             if not run.modes or run.modes[-1][1] != p["mode"]:
                 run.modes.append((m.t_s, p["mode"], str(p.get("pattern", ""))))
-        elif m.topic == ESTIMATE and _finite(p.get("x_m")) and _finite(p.get("y_m")):
+        elif m.topic == ESTIMATE and is_finite_number(p.get("x_m")) and is_finite_number(p.get("y_m")):
             run.estimates.append((m.t_s, float(p["x_m"]), float(p["y_m"])))
         elif m.topic == LOG and str(p.get("message", "")).startswith("failsafe "):
             run.failsafes.append({"t_s": m.t_s, "vehicle": run.vehicle_id, "detail": p["message"]})
@@ -139,28 +142,25 @@ def _read_flight_log(run: VehicleRun, path: Path) -> None:
         run.timing.append(timing)
 
 
-def _finite(x: object) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def _grid(runs: Mapping[int, VehicleRun]) -> NDArray[np.float64]:
-    """GRID_S steps over the span every truth log covers (empty if one has none)."""
-    spans = [(r.t_s[0], r.t_s[-1]) for r in runs.values() if r.t_s.size]
-    if len(spans) < len(runs) or not spans:
+def _grid(with_truth: list[VehicleRun], fleet_size: int) -> NDArray[np.float64]:
+    """GRID_S steps over the span every truth log covers (empty if a vehicle of the fleet has none)."""
+    if not with_truth or len(with_truth) < fleet_size:
         return np.empty(0)
-    t0, t1 = max(a for a, _ in spans), min(b for _, b in spans)
+    t0, t1 = max(r.t_s[0] for r in with_truth), min(r.t_s[-1] for r in with_truth)
     return np.arange(t0, t1 + 1e-9, GRID_S) if t1 >= t0 else np.empty(0)
 
 
-def _on(run: VehicleRun, grid: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    assert run.truth is not None
-    ne = np.column_stack([np.interp(grid, run.t_s, run.truth.north_m), np.interp(grid, run.t_s, run.truth.east_m)])
-    return ne, np.interp(grid, run.t_s, run.truth.depth_m)
+def _on(
+    t_s: NDArray[np.float64], truth: TruthTrack, grid: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A truth track interpolated onto ``grid``: (T, 2) north-east m, (T,) depth m."""
+    ne = np.column_stack([np.interp(grid, t_s, truth.north_m), np.interp(grid, t_s, truth.east_m)])
+    return ne, np.interp(grid, t_s, truth.depth_m)
 
 
-def _ekf_rms_m(runs: Mapping[int, VehicleRun]) -> float | None:
+def _ekf_rms_m(runs: Iterable[VehicleRun]) -> float | None:
     errors: list[NDArray[np.float64]] = []
-    for r in runs.values():
+    for r in runs:
         if r.truth is None or r.t_s.size < 2 or not r.estimates:
             continue
         e = np.array(r.estimates)
@@ -182,42 +182,32 @@ def fleet_report(directory: Path) -> dict[str, Any]:
     if not ids:
         raise ConfigError(f"{directory}: the fleet has no vehicles to report on")
     runs = {vid: _read_vehicle(state, vid, epoch_s) for vid in ids}
-    with_truth = {vid: r for vid, r in runs.items() if r.truth is not None and r.t_s.size}
+    truths = {vid: r.truth for vid, r in runs.items() if r.truth is not None and r.t_s.size}
     world = scenario.world()
-    tracks = {
-        vid: (r.t_s, np.column_stack([r.truth.north_m, r.truth.east_m]))
-        for vid, r in with_truth.items()
-        if r.truth is not None
-    }
+    tracks = {vid: (runs[vid].t_s, truth.ne_m) for vid, truth in truths.items()}
     clearance, rock_at = nearest_rock(world, tracks)
-    grid = _grid(with_truth)
+    grid = _grid([runs[vid] for vid in truths], len(runs))
     separation, pair_at = math.inf, None
-    if grid.size and len(with_truth) > 1:
-        on = [_on(r, grid) for r in with_truth.values()]
+    if grid.size and len(truths) > 1:
+        on = [_on(runs[vid].t_s, truth, grid) for vid, truth in truths.items()]
         separation, pair_at = closest_pair(
-            grid, list(with_truth), np.stack([ne for ne, _ in on]), np.stack([d for _, d in on])
+            grid, list(truths), np.stack([ne for ne, _ in on]), np.stack([d for _, d in on])
         )
-    contacts_by: dict[int, list[ContactFrame]] = {
-        vid: [c for _, c in r.truth.contacts] for vid, r in with_truth.items() if r.truth is not None
-    }
+    contacts_by = {vid: [c for _, c in truth.contacts] for vid, truth in truths.items()}
     contacts = sorted(
         (
             {
-                "t_s": utc - epoch_s,
-                "vehicle": vid,
-                "with_vehicle": c.other_vehicle_id,
-                "penetration_m": c.penetration_m,
+                **contact_entry(utc - epoch_s, vid, c),
                 "deepest_m": _deepest_m(world, tracks[vid], utc - epoch_s) if c.other_vehicle_id is None else None,
             }
-            for vid, r in with_truth.items()
-            if r.truth is not None
-            for utc, c in r.truth.contacts
+            for vid, truth in truths.items()
+            for utc, c in truth.contacts
         ),
         key=lambda c: (c["t_s"], c["vehicle"]),
     )
     collisions = contact_count(contacts_by)
     goal = scenario.path.waypoints[-1]
-    reached = bool(ids) and all(_reached(runs[vid], goal) for vid in ids)
+    reached = all(_reached(runs[vid], goal) for vid in ids)
     trace = _mode_trace(runs[ids[0]])
     aborts = sum(any(m == "ABORT" for _, m, _ in r.modes) for r in runs.values())
     vehicles = {str(vid): _vehicle_figures(r) for vid, r in runs.items()}
@@ -228,7 +218,7 @@ def fleet_report(directory: Path) -> dict[str, Any]:
         "epoch_utc": state.epoch_utc.isoformat(),
         "sim_time_s": float(grid[-1]) if grid.size else None,
         **truth_figures(reached, collisions, contacts, (clearance, rock_at), (separation, pair_at)),
-        "ekf_position_rms_m": _ekf_rms_m(with_truth),
+        "ekf_position_rms_m": _ekf_rms_m(runs.values()),
         "mode_trace": trace,
         "failsafe_actions": sorted((f for r in runs.values() for f in r.failsafes), key=lambda f: f["t_s"]),
         "final_modes": {str(vid): r.final_mode for vid, r in runs.items()},
@@ -266,7 +256,7 @@ def _reached(run: VehicleRun, goal: tuple[float, float] | list[float]) -> bool:
     if run.truth is None or run.final_mode != "RECOVERY":
         return False
     on_path = np.isin(run.mode_at(run.t_s), _PATH_MODES)
-    return reached_on_path(np.column_stack([run.truth.north_m, run.truth.east_m])[on_path], goal)
+    return reached_on_path(run.truth.ne_m[on_path], goal)
 
 
 def _mode_trace(run: VehicleRun) -> list[dict[str, Any]]:
@@ -327,7 +317,7 @@ def format_report(summary: Mapping[str, Any]) -> list[str]:
             )
         stages = v.get("stages")
         if stages:
-            cells = [f"{k} {_ms(s.get('p99_ms'))}/{_ms(s.get('max_ms'))}" for k, s in stages.items()]
+            cells = [stage_cell(k, s) for k, s in stages.items()]
             lines.append(f"  vehicle {vid} stages p99/max ms ({v['overruns']} overruns): {', '.join(cells)}")
     lines += [f"  CONTACT: vehicle {c['vehicle']} at {c['t_s']:.1f} s with {_what(c)}" for c in summary["contacts"]]
     lines += [
@@ -339,12 +329,8 @@ def format_report(summary: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def _ms(x: object) -> str:
-    return f"{x:.1f}" if isinstance(x, int | float) else "-"
-
-
 def _what(c: Mapping[str, Any]) -> str:
-    what = "an obstacle" if c["with_vehicle"] is None else f"vehicle {c['with_vehicle']}"
+    what = contact_subject(c["with_vehicle"])
     deepest = c.get("deepest_m")
     depth = f", {deepest:.2f} m in at the deepest" if isinstance(deepest, int | float) else ""
     return f"{what}, {c['penetration_m']:.2f} m in as it began{depth}"

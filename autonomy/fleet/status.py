@@ -33,14 +33,15 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from typing import Any, TypeGuard
+from typing import Any
 
 from autonomy.fleet.plan import Role
 from autonomy.fleet.procs import view
 from autonomy.fleet.state import FleetState
+from autonomy.metrics import is_finite_number
 from bridge.errors import ConfigError
 from bridge.mavlink.dialect import AUTONOMY_COMPONENT_ID, GCS_COMPONENT_ID, mavlink, new_codec
-from bridge.records import MissionMode
+from bridge.records import MissionMode, contact_subject
 from bridge.transport import UdpAddress, UdpTransport, parse_udp_address
 
 __all__ = [
@@ -225,15 +226,11 @@ def _contact_line(line: str, vehicle_id: int) -> dict[str, Any] | None:
     if not isinstance(rec, dict) or rec.get("vehicle") != vehicle_id:
         return None
     t, depth, other = rec.get("t_s"), rec.get("penetration_m"), rec.get("with_vehicle")
-    if not (_finite_number(t) and _finite_number(depth)):
+    if not (is_finite_number(t) and is_finite_number(depth)):
         return None
     if not (other is None or (isinstance(other, int) and not isinstance(other, bool))):
         return None
     return {"t_s": float(t), "with_vehicle": other, "penetration_m": float(depth), "utc": str(rec.get("utc", ""))}
-
-
-def _finite_number(x: object) -> TypeGuard[float]:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def fleet_contacts(state: FleetState) -> FleetContacts:
@@ -266,7 +263,7 @@ def _contacts_cell(contacts: tuple[Mapping[str, Any], ...], epoch_utc: datetime)
     if not contacts:
         return "0"
     last = contacts[-1]
-    what = "an obstacle" if last["with_vehicle"] is None else f"vehicle {last['with_vehicle']}"
+    what = contact_subject(last["with_vehicle"])
     try:
         when = f"{(datetime.fromisoformat(last['utc']) - epoch_utc).total_seconds():.0f} s"
     except (TypeError, ValueError):

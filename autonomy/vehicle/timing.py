@@ -5,7 +5,7 @@ over; a vehicle loop here is one sequence of stages per tick, so each stage's
 time is measured on a monotonic clock (``time.perf_counter``: the lockstep
 simulator's ticks are timed on the wall too, where they say what a vehicle
 computer would spend, not when anything happens), and a tick that ends past
-its deadline (the daemon knows its period; :meth:`StageTimes.overran`)
+its deadline (the daemon knows its period; :func:`charge_overrun`)
 counts one overrun against the stage that took longest in it.
 
 Stages (:data:`STAGES`), in the order a tick runs them:
@@ -30,12 +30,12 @@ from __future__ import annotations
 
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
-__all__ = ["STAGES", "WINDOW", "StageTimes", "charge_overrun", "merged_figures"]
+__all__ = ["STAGES", "WINDOW", "StageTimes", "charge_overrun", "merged_figures", "stage_cell", "stages_line"]
 
 STAGES = ("wires", "ekf", "avoidance", "automaton", "controller", "log", "gcs", "persist")
 WINDOW = 6000
@@ -69,7 +69,7 @@ class StageTimes:
         for stage, seconds in self._tick.items():
             self.count[stage] += 1
             self.total_s[stage] += seconds
-            self.max_s[stage] = max(self.max_s.get(stage, 0.0), seconds)
+            self.max_s[stage] = max(self.max_s[stage], seconds)
             self._recent[stage].append(seconds)
 
     @property
@@ -87,9 +87,9 @@ class StageTimes:
             recent = self._recent[stage]
             out[stage] = {
                 "ticks": n,
-                "mean_ms": 1e3 * self.total_s[stage] / n if n else None,
-                "p99_ms": 1e3 * float(np.percentile(np.fromiter(recent, float), 99)) if recent else None,
-                "max_ms": 1e3 * self.max_s[stage] if n else None,
+                "mean_ms": 1e3 * self.total_s[stage] / n,
+                "p99_ms": 1e3 * float(np.percentile(np.fromiter(recent, float), 99)),
+                "max_ms": 1e3 * self.max_s[stage],
                 "overruns": self.overruns[stage],
             }
         return out
@@ -112,3 +112,21 @@ def merged_figures(*timers: StageTimes) -> dict[str, dict[str, Any]]:
     for timer in timers:
         merged.update(timer.figures())
     return {stage: merged[stage] for stage in STAGES if stage in merged}
+
+
+def stage_cell(stage: str, figures: Mapping[str, Any]) -> str:
+    """``controller 2.4/89.8``: a stage's p99 and max (ms; ``-`` for a figure a flight log did not have)."""
+
+    def ms(x: object) -> str:
+        return f"{x:.1f}" if isinstance(x, int | float) else "-"
+
+    return f"{stage} {ms(figures.get('p99_ms'))}/{ms(figures.get('max_ms'))}"
+
+
+def stages_line(figures: Mapping[str, Mapping[str, Any]]) -> str:
+    """``stages p99/max ms: wires 0.3/2.1, ekf ...``, with each stage's overruns where it had any."""
+    parts = []
+    for stage, f in figures.items():
+        late = f" ({f['overruns']} overruns)" if f.get("overruns") else ""
+        parts.append(stage_cell(stage, f) + late)
+    return "stages p99/max ms: " + ", ".join(parts)
